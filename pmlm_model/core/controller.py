@@ -1,0 +1,114 @@
+"""The robust bounded controller, eq (25), in transformed or plain coordinates."""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from .params import ControllerParams
+from .plant import friction_force, ripple_force
+from .transform import accel_to_x, to_x, vel_to_x
+
+#: h_stable when the sampled loop has no stability limit (s).
+H_STABLE_MAX = 1.0
+
+
+class ControlOutput(NamedTuple):
+    """What the controller computes at one instant."""
+
+    v: float  #: applied voltage (V), after the optional limit v_max
+    tau: float  #: the unlimited control law eq (25) (V)
+    e: float  #: tracking error y - y_ref (m)
+    x: float  #: transformed position (eq 8; = y for the baseline)
+    x_ref: float  #: transformed reference (eq 9; = y_ref for the baseline)
+    rho: float  #: uncertainty bound, eq (22)
+    h_stable: float  #: largest stable zero-order-hold step at this state (s)
+
+
+def rho_bound(
+    cp: ControllerParams, g: float, q: float, x: float, x_dot: float, a_ref: float
+) -> float:
+    """Bound rho >= |Phi| of eq (22)-(23) from dM_max and F_max (DESIGN 4).
+
+    rho = Rn dM_max g/kfn |xdd_d - S ed| + 2 Rn dM_max g |x| xd^2/(kfn q) + Rn F_max/kfn
+    with g = L/(pi q), q = 1 + x^2 (constrained) or g = q = 1, x = 0 (baseline);
+    ``a_ref`` is xdd_d - S ed. C has no mass in it, so dC = 0.
+    """
+    r = cp.R_n / cp.kf_n
+    return r * (
+        cp.dM_max * g * abs(a_ref)
+        + 2.0 * cp.dM_max * g * abs(x) * x_dot * x_dot / q
+        + cp.F_max
+    )
+
+
+def h_stable(cp: ControllerParams, Hn: float, Cn: float, rho: float) -> float:
+    """Largest stable zero-order-hold step at the current state (DESIGN 5).
+
+    Velocity loop of eq (14)+(25) with v held over h: the plant relaxes at rate
+    a = Cn/Hn (= ke kf/(R m), the back-EMF), the held control feeds back the
+    velocity error with rate b = (Kv + gamma rho^2)/Hn + S. The exact
+    discretisation is stable while h < ln((b + a)/(b - a))/a (~ 2/b for b >> a);
+    for b <= a there is no limit and H_STABLE_MAX is returned.
+    """
+    a = Cn / Hn
+    b = (cp.Kv + cp.gamma * rho * rho) / Hn + cp.S
+    if b <= a:
+        return H_STABLE_MAX
+    return min(H_STABLE_MAX, math.log((b + a) / (b - a)) / a)
+
+
+def control(
+    cp: ControllerParams,
+    y: float,
+    y_dot: float,
+    y_ref: float,
+    y_ref_dot: float,
+    y_ref_ddot: float,
+) -> ControlOutput:
+    """Control law eq (25) with the nominal H, C, F of eq (15) at the measured state.
+
+    tau = Hn(xdd_d - S ed) + Cn(xd_d - S e) + Fn - Kp e - Kv ed - gamma (ed + S e) rho^2
+
+    Constrained: x = tan(...) of eq (8), H = R m L/(kf pi (1+x^2)), C = ke L/(pi (1+x^2)),
+    F = (R/kf) d - 2 R m L x xd^2/(kf pi (1+x^2)^2). Baseline (``constrained`` False):
+    x = y, H = R m/kf, C = ke, F = (R/kf) d. d is the nominal friction plus ripple
+    at the measured state. Raises BoundError if y or y_ref is outside the bounds
+    (constrained only).
+    """
+    nom = cp.nominal
+    if cp.constrained:
+        lo, hi = cp.y_min, cp.y_max
+        x = to_x(y, lo, hi, "y")
+        xd = vel_to_x(x, y_dot, lo, hi)
+        xr = to_x(y_ref, lo, hi, "y_ref")
+        xrd = vel_to_x(xr, y_ref_dot, lo, hi)
+        xrdd = accel_to_x(xr, xrd, y_ref_dot, y_ref_ddot, lo, hi)
+        q = 1.0 + x * x
+        g = cp.L / (math.pi * q)
+    else:
+        x, xd, xr, xrd, xrdd = y, y_dot, y_ref, y_ref_dot, y_ref_ddot
+        q = g = 1.0
+    e = x - xr
+    ed = xd - xrd
+    r = cp.R_n / cp.kf_n
+    Hn = r * cp.m_n * g
+    Cn = cp.ke_n * g
+    d_n = friction_force(nom, y_dot) + ripple_force(nom, y)
+    curvature = 2.0 * r * cp.m_n * g * x * xd * xd / q if cp.constrained else 0.0
+    Fn = r * d_n - curvature
+    a_ref = xrdd - cp.S * ed
+    s = ed + cp.S * e
+    rho = rho_bound(cp, g, q, x if cp.constrained else 0.0, xd, a_ref)
+    tau = (
+        Hn * a_ref
+        + Cn * (xrd - cp.S * e)
+        + Fn
+        - cp.Kp * e
+        - cp.Kv * ed
+        - cp.gamma * s * rho * rho
+    )
+    v = tau
+    if cp.v_max > 0.0:
+        v = max(-cp.v_max, min(cp.v_max, tau))
+    return ControlOutput(v, tau, y - y_ref, x, xr, rho, h_stable(cp, Hn, Cn, rho))

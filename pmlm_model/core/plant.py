@@ -1,0 +1,85 @@
+"""The PMLM plant, eq (1)-(6), and its explicit RK4 integrator."""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from .errors import MassError
+from .params import PlantParams
+
+
+class PlantState(NamedTuple):
+    """Plant state at time ``t``: position ``y`` (m) and velocity ``y_dot`` (m/s)."""
+
+    t: float
+    y: float
+    y_dot: float
+
+
+def mass(p: PlantParams, t: float) -> float:
+    """Actual mass m(t) = m + dm_amp*sin(dm_freq*t) (Sec. V-A); raises MassError if <= 0."""
+    m_t = p.m + p.dm_amp * math.sin(p.dm_freq * t)
+    if not m_t > 0.0:
+        raise MassError(t, m_t)
+    return m_t
+
+
+def friction_force(p: PlantParams, y_dot: float) -> float:
+    """Stribeck friction, eq (3) corrected: (fc + (fs-fc) exp(-(yd/vs)^2)) sgn(yd) + fv yd.
+
+    The paper puts fv*yd inside the bracket multiplied by sign(yd), which makes
+    viscous friction drive the motion for yd < 0; here it always opposes it.
+    sgn(yd) is regularised as tanh(yd / v_eps).
+    """
+    r = y_dot / p.vs
+    coulomb = p.fc + (p.fs - p.fc) * math.exp(-r * r)
+    return coulomb * math.tanh(y_dot / p.v_eps) + p.fv * y_dot
+
+
+def ripple_force(p: PlantParams, y: float) -> float:
+    """Force ripple, eq (4): A1 sin(w y) + A2 sin(3 w y) + A3 sin(5 w y)."""
+    wy = p.w * y
+    return p.A1 * math.sin(wy) + p.A2 * math.sin(3.0 * wy) + p.A3 * math.sin(5.0 * wy)
+
+
+def acceleration(
+    p: PlantParams, t: float, y: float, y_dot: float, v: float, F_ext: float
+) -> float:
+    """Acceleration from eq (1)/(6): ydd = (kf v - kf ke yd - R (F_fric + F_ripple - F_ext)) / (R m(t))."""
+    d = friction_force(p, y_dot) + ripple_force(p, y) - F_ext  # eq (2) plus F_ext
+    return (p.kf * v - p.kf * p.ke * y_dot - p.R * d) / (p.R * mass(p, t))
+
+
+def rk4_step(
+    p: PlantParams, t: float, y: float, y_dot: float, v: float, F_ext: float, h: float
+) -> tuple[float, float]:
+    """One classical RK4 step of length ``h`` with v and F_ext held (zero-order hold)."""
+    a1 = acceleration(p, t, y, y_dot, v, F_ext)
+    y2, yd2 = y + 0.5 * h * y_dot, y_dot + 0.5 * h * a1
+    a2 = acceleration(p, t + 0.5 * h, y2, yd2, v, F_ext)
+    y3, yd3 = y + 0.5 * h * yd2, y_dot + 0.5 * h * a2
+    a3 = acceleration(p, t + 0.5 * h, y3, yd3, v, F_ext)
+    y4, yd4 = y + h * yd3, y_dot + h * a3
+    a4 = acceleration(p, t + h, y4, yd4, v, F_ext)
+    y_new = y + h / 6.0 * (y_dot + 2.0 * yd2 + 2.0 * yd3 + yd4)
+    yd_new = y_dot + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    return y_new, yd_new
+
+
+def integrate(
+    p: PlantParams, state: PlantState, v: float, F_ext: float, dt: float, h_int: float
+) -> PlantState:
+    """Advance the plant by ``dt`` with ceil(dt/h_int) equal RK4 sub-steps.
+
+    The communication step ``dt`` is never the integration step: any dt > 0 is
+    split into sub-steps no longer than ``h_int``.
+    """
+    if not dt > 0.0:
+        return state
+    n = max(1, math.ceil(dt / h_int - 1e-9))
+    h = dt / n
+    t, y, yd = state
+    for i in range(n):
+        y, yd = rk4_step(p, t + i * h, y, yd, v, F_ext, h)
+    return PlantState(state.t + dt, y, yd)
