@@ -137,15 +137,18 @@ def simulate(
     for a, b in zip(edges[:-1], edges[1:]):
         last = b == t_stop
         mask = (t_out >= a) & ((t_out <= b) if last else (t_out < b))
+        t_seg = t_out[mask]
+        with_end = t_seg.size == 0 or t_seg[-1] < b
+        t_eval = np.append(t_seg, b) if with_end else t_seg
         sol = solve_ivp(
-            rhs, (a, b), z, method=method, t_eval=t_out[mask], rtol=rtol,
-            atol=atol, max_step=max_step, dense_output=False,
+            rhs, (a, b), z, method=method, t_eval=t_eval, rtol=rtol, atol=atol,
+            max_step=max_step,
         )
         if sol.status != 0:
             raise RuntimeError(f"{method} failed on [{a}, {b}] s: {sol.message}")
         nfev += sol.nfev
-        states[mask] = sol.y.T
-        z = sol.y[:, -1] if sol.t.size and sol.t[-1] == b else _endpoint(rhs, sol, a, b, z, method, rtol, atol, max_step)
+        states[mask] = sol.y[:, : t_seg.size].T
+        z = sol.y[:, -1]
     wall = time.perf_counter() - wall
     if cp.constrained:
         xs, xds = states[:, 0], states[:, 1]
@@ -158,15 +161,9 @@ def simulate(
     return MonolithicResult(t_out, series, m, nfev, wall, method)
 
 
-def _endpoint(rhs, sol, a, b, z, method, rtol, atol, max_step) -> np.ndarray:
-    """State at the segment end ``b`` when b is not an output time."""
-    s = solve_ivp(rhs, (a, b), z, method=method, rtol=rtol, atol=atol, max_step=max_step)
-    if s.status != 0:
-        raise RuntimeError(f"{method} failed on [{a}, {b}] s: {s.message}")
-    return s.y[:, -1]
-
-
-def _record(loop: ClosedLoop, t: np.ndarray, y: np.ndarray, yd: np.ndarray) -> dict[str, np.ndarray]:
+def _record(
+    loop: ClosedLoop, t: np.ndarray, y: np.ndarray, yd: np.ndarray
+) -> dict[str, np.ndarray]:
     """Every recorded signal at the output times, from the core functions."""
     p, cp = loop.plant, loop.controller
     names = ("y_ddot", "y_ref", "y_ref_dot", "y_ref_ddot", "v", "e", "x", "x_ref",

@@ -22,6 +22,7 @@ def sim_case(name: str) -> tuple[ClosedLoop, float]:
         raise KeyError(f"unknown paper case {name!r}; known: {', '.join(PAPER_SAYS)}")
     ctrl = ControllerParams(constrained=parts[3] == "constrained", Kp=100.0)
     if parts[2] == "step":
-        return ClosedLoop(controller=ctrl, reference=Reference(ReferenceKind.STEP, 0.1), y0=0.0), 1.0
+        step = Reference(ReferenceKind.STEP, 0.1)
+        return ClosedLoop(controller=ctrl, reference=step, y0=0.0), 1.0
     ref = Reference(ReferenceKind.SINE, 0.1, 0.25)
     return ClosedLoop(controller=ctrl, reference=ref, y0=0.05), 25.0

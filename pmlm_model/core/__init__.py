@@ -18,6 +18,7 @@ from .plant import (
     mass,
     ripple_force,
     rk4_step,
+    stable_substep,
 )
 from .reference import Reference, ReferenceKind
 from .transform import (
@@ -52,6 +53,8 @@ __all__ = [
     "rho_bound",
     "ripple_force",
     "rk4_step",
+    "stable_substep",
+    "stable_substep",
     "to_x",
     "to_y",
     "vel_to_x",

@@ -46,7 +46,10 @@ def ripple_force(p: PlantParams, y: float) -> float:
 def acceleration(
     p: PlantParams, t: float, y: float, y_dot: float, v: float, F_ext: float
 ) -> float:
-    """Acceleration from eq (1)/(6): ydd = (kf v - kf ke yd - R (F_fric + F_ripple - F_ext)) / (R m(t))."""
+    """Acceleration, eq (1)/(6).
+
+    ydd = (kf v - kf ke yd - R (F_fric + F_ripple - F_ext)) / (R m(t)).
+    """
     d = friction_force(p, y_dot) + ripple_force(p, y) - F_ext  # eq (2) plus F_ext
     return (p.kf * v - p.kf * p.ke * y_dot - p.R * d) / (p.R * mass(p, t))
 
@@ -67,17 +70,29 @@ def rk4_step(
     return y_new, yd_new
 
 
+def stable_substep(p: PlantParams, t: float) -> float:
+    """Largest RK4 step that is stable at rest: 2.5 / lambda (RK4's limit is 2.785).
+
+    At yd = 0 the regularised friction tanh(yd/v_eps) acts as a viscous term of
+    slope fs/v_eps, so lambda = (fs/v_eps + fv + kf ke/R) / m(t): about 5.7e4 1/s
+    (a 44 us step) with Table 1 and v_eps = 1e-4 m/s.
+    """
+    lam = (p.fs / p.v_eps + p.fv + p.kf * p.ke / p.R) / mass(p, t)
+    return 2.5 / lam
+
+
 def integrate(
     p: PlantParams, state: PlantState, v: float, F_ext: float, dt: float, h_int: float
 ) -> PlantState:
-    """Advance the plant by ``dt`` with ceil(dt/h_int) equal RK4 sub-steps.
+    """Advance the plant by ``dt`` with equal RK4 sub-steps.
 
     The communication step ``dt`` is never the integration step: any dt > 0 is
-    split into sub-steps no longer than ``h_int``.
+    split into n = ceil(dt / h) sub-steps, h = min(h_int, stable_substep).
     """
     if not dt > 0.0:
         return state
-    n = max(1, math.ceil(dt / h_int - 1e-9))
+    h_max = min(h_int, stable_substep(p, state.t))
+    n = max(1, math.ceil(dt / h_max - 1e-9))
     h = dt / n
     t, y, yd = state
     for i in range(n):

@@ -39,7 +39,8 @@ class Reference:
         try:
             kind = ReferenceKind(int(self.kind))
         except ValueError:
-            raise ParameterError("kind", self.kind, "0 (step), 1 (sine) or 2 (smooth step)") from None
+            expected = "0 (step), 1 (sine) or 2 (smooth step)"
+            raise ParameterError("kind", self.kind, expected) from None
         object.__setattr__(self, "kind", kind)
         for name in ("amplitude", "omega", "offset", "t0", "rise_time"):
             value = getattr(self, name)

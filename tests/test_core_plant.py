@@ -1,0 +1,125 @@
+"""Plant eq (1)-(6): friction, dissipation, steady speed, RK4 order, mass errors."""
+
+import math
+
+import pytest
+
+from pmlm_model.core import (
+    MassError,
+    ParameterError,
+    PlantParams,
+    PlantState,
+    acceleration,
+    friction_force,
+    integrate,
+    mass,
+    ripple_force,
+    rk4_step,
+    stable_substep,
+)
+
+NO_RIPPLE = PlantParams(A1=0.0, A2=0.0, A3=0.0, dm_amp=0.0)
+
+
+def test_friction_opposes_motion_in_both_directions():
+    """The corrected eq (3): viscous friction has the sign of yd for yd < 0 too."""
+    p = PlantParams()
+    for yd in (-2.0, -0.3, -1e-3, 1e-3, 0.3, 2.0):
+        assert math.copysign(1.0, friction_force(p, yd)) == math.copysign(1.0, yd)
+    assert friction_force(p, 2.0) == pytest.approx(-friction_force(p, -2.0))
+    # Stribeck: static level near zero speed, Coulomb + viscous at high speed
+    assert friction_force(p, 1e-2) == pytest.approx(p.fs + p.fv * 1e-2, rel=1e-3)
+    assert friction_force(p, 3.0) == pytest.approx(p.fc + p.fv * 3.0, rel=1e-6)
+
+
+def test_ripple_is_eq_4():
+    p = PlantParams()
+    y = 0.0123
+    w = p.w
+    expected = 3 * math.sin(w * y) + 2 * math.sin(3 * w * y) + math.sin(5 * w * y)
+    assert ripple_force(p, y) == pytest.approx(expected, rel=1e-14)
+
+
+def test_unforced_plant_dissipates_to_rest():
+    p = NO_RIPPLE
+    s = PlantState(0.0, 0.0, 0.5)
+    energy = [0.5 * p.m * s.y_dot**2]
+    for _ in range(50):
+        s = integrate(p, s, 0.0, 0.0, 0.01, 1e-4)
+        energy.append(0.5 * p.m * s.y_dot**2)
+    assert abs(s.y_dot) < 1e-6
+    assert all(b <= a + 1e-15 for a, b in zip(energy, energy[1:]))
+
+
+def test_constant_voltage_gives_the_force_balance_speed():
+    """kf v = kf ke yd + R F_fric(yd) at steady state (ripple off)."""
+    p = NO_RIPPLE
+    v = 100.0
+    s = PlantState(0.0, 0.0, 0.0)
+    for _ in range(200):
+        s = integrate(p, s, v, 0.0, 0.01, 1e-4)
+    yd = s.y_dot
+    assert p.kf * v == pytest.approx(p.kf * p.ke * yd + p.R * friction_force(p, yd), rel=1e-6)
+    assert acceleration(p, s.t, s.y, yd, v, 0.0) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_external_force_acts_along_plus_y():
+    p = NO_RIPPLE
+    assert acceleration(p, 0.0, 0.0, 0.0, 0.0, 10.0) == pytest.approx(10.0 / p.m)
+
+
+def test_rk4_converges_at_fourth_order():
+    """Error ratio ~16 when the step halves, on a smooth case (ripple off, wide tanh)."""
+    p = PlantParams(v_eps=0.05, A1=0.0, A2=0.0, A3=0.0)
+
+    def run(n):
+        y, yd, h = 0.0, 0.3, 0.2 / n
+        for i in range(n):
+            y, yd = rk4_step(p, i * h, y, yd, 100.0, 1.0, h)
+        return y, yd
+
+    exact = run(8192)
+    errors = [abs(run(n)[1] - exact[1]) for n in (16, 32, 64)]
+    ratios = [a / b for a, b in zip(errors, errors[1:])]
+    assert all(14.0 < r < 18.0 for r in ratios), ratios
+
+
+def test_integrate_splits_the_step_into_substeps_no_longer_than_h_int():
+    p = PlantParams()
+    s0 = PlantState(0.0, 0.01, 0.1)
+    one = integrate(p, s0, 5.0, 0.0, 1e-3, 2e-5)
+    y, yd = s0.y, s0.y_dot
+    for i in range(50):
+        y, yd = rk4_step(p, i * 2e-5, y, yd, 5.0, 0.0, 2e-5)
+    assert (one.y, one.y_dot) == pytest.approx((y, yd), rel=1e-13)
+    assert one.t == pytest.approx(1e-3)
+
+
+def test_substeps_are_capped_by_the_friction_stability_limit():
+    """A long h_int is cut to stable_substep, so the regularised friction stays stable."""
+    p = PlantParams(dm_amp=0.0)
+    h = stable_substep(p, 0.0)
+    assert 3e-5 < h < 6e-5
+    s = PlantState(0.0, 0.0, 1e-3)
+    for _ in range(20):
+        s = integrate(p, s, 0.0, 0.0, 1e-2, 1.0)
+    assert abs(s.y_dot) < 1e-6 and math.isfinite(s.y)
+
+
+def test_mass_that_turns_non_positive_is_an_error():
+    p = PlantParams()  # the paper's 1.4 + 5 sin(0.01 t) crosses zero near 343 s
+    assert mass(p, 300.0) > 0
+    with pytest.raises(MassError, match=r"not positive at t = 350"):
+        mass(p, 350.0)
+    with pytest.raises(MassError):
+        acceleration(p, 350.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("m", 0.0), ("m", -1.0), ("R", 0.0), ("kf", -1.0), ("v_eps", 0.0), ("vs", 0.0),
+     ("fv", -1.0), ("m", math.nan), ("R", math.inf)],
+)
+def test_bad_plant_parameters_name_the_field(field, value):
+    with pytest.raises(ParameterError, match=rf"parameter {field} = "):
+        PlantParams(**{field: value})
