@@ -1,0 +1,13 @@
+"""Largest stable fixed communication step near the bound, against h_stable (DESIGN 5).
+
+Run: python benchmarks/stability_study.py    (about two minutes on 2 cores)
+"""
+
+import time
+
+from pmlm_model.stability import study_markdown
+
+if __name__ == "__main__":
+    t0 = time.perf_counter()
+    print(study_markdown())
+    print(f"wall time {time.perf_counter() - t0:.1f} s")

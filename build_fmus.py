@@ -1,0 +1,42 @@
+#!/usr/bin/env python3
+"""Build the PMLM FMUs: ``python build_fmus.py [NAMES...] [--dest DIR] [--docs [FILE]]``.
+
+A thin wrapper of :func:`pmlm_model.build.build_fmus`; ``--docs`` also
+regenerates the variable tables in docs/fmus.md from the built FMUs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from pmlm_model import build
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("names", nargs="*", metavar="NAME",
+                        help=f"FMUs to build (default: all of {', '.join(build.FMU_NAMES)})")
+    parser.add_argument("--dest", type=Path, default=None,
+                        help="output folder (default: build/fmus/)")
+    parser.add_argument("--docs", nargs="?", const=Path(__file__).parent / "docs" / "fmus.md",
+                        type=Path, default=None, metavar="FILE",
+                        help="regenerate the variable tables in FILE (default docs/fmus.md)")
+    args = parser.parse_args(argv)
+    try:
+        paths = build.build_fmus(args.names or None, dest=args.dest)
+    except (build.BuildError, ValueError) as exc:
+        print(f"build_fmus: {exc}", file=sys.stderr)
+        return 1
+    for p in paths:
+        print(p)
+    if args.docs is not None:
+        fmus = build.ensure_fmus(args.dest)
+        changed = build.update_docs(args.docs, fmus)
+        print(f"{args.docs}: {'updated' if changed else 'up to date'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

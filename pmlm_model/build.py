@@ -1,0 +1,486 @@
+"""Build the PMLM FMUs from ``fmu_src/`` reproducibly, and document their variables.
+
+``build_fmus(names, dest)`` writes one FMI 2.0 co-simulation FMU per slave;
+``ensure_fmus(dest)`` rebuilds only what is missing or out of date (it compares
+the GUID stored in each FMU, which is derived from the content of every input,
+so an up-to-date check costs one hash of the sources and one small zip read).
+
+Packaging (DESIGN 8): pythonfmu's loader puts ``resources/`` first on sys.path
+and imports the slave module by name into the host's ``sys.modules``. So each
+FMU carries
+
+- the pure core as ``resources/_pmlm_core_<stamp>/`` (a copy of pmlm_model/core),
+- pythonfmu's runtime as ``resources/_pythonfmu_<stamp>/``,
+- the shared slave plumbing as ``resources/_pmlm_fmu_<stamp>.py``,
+- its slave module as ``resources/_pmlm_<name>_<stamp>.py``,
+
+where ``<stamp>`` is a hash of all the build inputs: two FMUs from the same
+build share identical private modules, FMUs from different sources never do,
+and no FMU ever imports the host's ``pmlm_model`` or ``pythonfmu``.
+
+The FMU is assembled here (not by ``pythonfmu build``) so that it is
+byte-reproducible: a deterministic GUID, no generation date, sorted zip
+members with fixed timestamps. The modelDescription.xml comes from pythonfmu's
+``Fmi2Slave.to_xml()`` and is then completed (units, descriptions, min/max,
+ModelStructure dependencies, InitialUnknowns, DefaultExperiment, FMU-state
+capabilities); every FMU must pass ``fmpy.validation.validate_fmu`` with zero
+problems or the build fails.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import io
+import os
+import re
+import sys
+import tempfile
+import uuid
+import zipfile
+from collections.abc import Iterable
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+__all__ = [
+    "FMU_NAMES",
+    "BuildError",
+    "build_fmus",
+    "default_dest",
+    "docs_markdown",
+    "ensure_fmus",
+    "source_stamp",
+    "update_docs",
+    "variable_table_markdown",
+]
+
+#: The FMUs and their slave source files in fmu_src/.
+FMU_SOURCES = {
+    "PMLMPlant": "pmlm_plant.py",
+    "RobustBoundedController": "robust_bounded_controller.py",
+    "Trajectory": "trajectory.py",
+    "Disturbance": "disturbance.py",
+}
+FMU_NAMES = tuple(FMU_SOURCES)
+
+#: Bump when the packaging itself changes in a way the hashed files do not show.
+BUILD_FORMAT = "pmlm-fmu-build 1"
+
+_PACKAGE_DIR = Path(__file__).resolve().parent
+_REPO_ROOT = _PACKAGE_DIR.parent
+_CORE_DIR = _PACKAGE_DIR / "core"
+_SUPPORT = "fmu_support.py"
+#: The part of pythonfmu a slave needs at run time (its builder is not bundled).
+_PYTHONFMU_RUNTIME = (
+    "_version.py",
+    "default_experiment.py",
+    "enums.py",
+    "fmi2slave.py",
+    "logmsg.py",
+    "variables.py",
+)
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+_DOC_BEGIN = "<!-- BEGIN GENERATED VARIABLE TABLES (pmlm_model.build.update_docs) -->"
+_DOC_END = "<!-- END GENERATED VARIABLE TABLES -->"
+
+#: SI unit definitions used by the FMUs: name -> base-unit exponents.
+UNITS = {
+    "1": {},
+    "1/s": {"s": -1},
+    "kg": {"kg": 1},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N/A": {"kg": 1, "m": 1, "s": -2, "A": -1},
+    "N.s/m": {"kg": 1, "s": -1},
+    "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2},
+    "rad/m": {"m": -1, "rad": 1},
+    "rad/s": {"s": -1, "rad": 1},
+    "s": {"s": 1},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "V.s/m": {"kg": 1, "m": 1, "s": -2, "A": -1},
+}
+_BASE_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+class BuildError(RuntimeError):
+    """An FMU could not be built or failed validation."""
+
+
+# -- inputs and stamps -----------------------------------------------------------
+
+
+def _fmu_src_dir() -> Path:
+    for base in (_REPO_ROOT, Path.cwd()):
+        if (base / "fmu_src" / _SUPPORT).is_file():
+            return base / "fmu_src"
+    raise BuildError(f"fmu_src/ not found next to {_PACKAGE_DIR} or in {Path.cwd()}")
+
+
+def default_dest() -> Path:
+    """build/fmus/ in the repository root (or the current directory if not in a checkout)."""
+    base = _REPO_ROOT if (_REPO_ROOT / "fmu_src").is_dir() else Path.cwd()
+    return base / "build" / "fmus"
+
+
+def _pythonfmu_dir() -> Path:
+    import pythonfmu
+
+    return Path(pythonfmu.__file__).resolve().parent
+
+
+def _binaries() -> list[tuple[Path, str, str]]:
+    """(file, platform folder, suffix) of pythonfmu's prebuilt wrapper libraries."""
+    root = _pythonfmu_dir() / "resources" / "binaries"
+    out = []
+    for f in sorted(root.rglob("*")):
+        if f.is_file() and f.suffix in (".so", ".dll", ".dylib"):
+            out.append((f, f.parent.relative_to(root).as_posix(), f.suffix))
+    if not out:
+        raise BuildError(f"no pythonfmu binaries found under {root}")
+    return out
+
+
+def _input_files() -> list[tuple[str, Path]]:
+    """Every file whose content goes into an FMU (label, path), in a fixed order."""
+    src = _fmu_src_dir()
+    files = [(f"core/{p.name}", p) for p in sorted(_CORE_DIR.glob("*.py"))]
+    files += [(f"fmu_src/{n}", src / n) for n in sorted({_SUPPORT, *FMU_SOURCES.values()})]
+    pfmu = _pythonfmu_dir()
+    files += [(f"pythonfmu/{n}", pfmu / n) for n in _PYTHONFMU_RUNTIME]
+    files += [(f"binaries/{plat}/{f.name}", f) for f, plat, _ in _binaries()]
+    files.append(("build.py", Path(__file__).resolve()))
+    return files
+
+
+def source_stamp() -> str:
+    """SHA-256 (hex) of every build input; its first 12 digits name the private modules."""
+    h = hashlib.sha256(BUILD_FORMAT.encode())
+    for label, path in _input_files():
+        data = path.read_bytes()
+        h.update(f"\0{label}\0{len(data)}\0".encode())
+        h.update(data)
+    return h.hexdigest()
+
+
+def _guid(digest: str, name: str) -> str:
+    h = hashlib.sha256(f"{digest}:{name}".encode()).hexdigest()
+    return "{" + str(uuid.UUID(hex=h[:32])) + "}"
+
+
+def _snake(name: str) -> str:
+    return re.sub(r"(?<=[a-z])(?=[A-Z])", "_", name).lower()
+
+
+# -- bundling ----------------------------------------------------------------------
+
+_FORBIDDEN_IMPORT = re.compile(r"^\s*(from|import)\s+(pmlm_model|pythonfmu|fmu_support)\b", re.M)
+
+
+def _rewrite(text: str, stamp: str, origin: str) -> str:
+    """Point the slave imports at the private, stamped copies."""
+    text = re.sub(
+        r"^(\s*)from pmlm_model import core\s*$",
+        rf"\1import _pmlm_core_{stamp} as core",
+        text,
+        flags=re.M,
+    )
+    text = re.sub(r"^(\s*)from pythonfmu\.", rf"\1from _pythonfmu_{stamp}.", text, flags=re.M)
+    text = re.sub(r"^(\s*)from fmu_support import", rf"\1from _pmlm_fmu_{stamp} import", text,
+                  flags=re.M)
+    bad = _FORBIDDEN_IMPORT.search(text)
+    if bad:
+        raise BuildError(f"{origin}: unsupported import {bad.group(0).strip()!r}; use "
+                         "'from pmlm_model import core', 'from pythonfmu.<module> import ...' or "
+                         "'from fmu_support import ...'")
+    return text
+
+
+def _resources(stamp: str, name: str) -> tuple[dict[str, bytes], str]:
+    """The resources/ files of one FMU (relative path -> bytes) and its slave module name."""
+    files: dict[str, bytes] = {}
+    for p in sorted(_CORE_DIR.glob("*.py")):
+        text = p.read_text(encoding="utf-8")
+        if _FORBIDDEN_IMPORT.search(text):
+            raise BuildError(f"{p}: the core must use relative imports only")
+        files[f"_pmlm_core_{stamp}/{p.name}"] = text.encode("utf-8")
+    pfmu = _pythonfmu_dir()
+    from pythonfmu import __version__ as pythonfmu_version
+
+    files[f"_pythonfmu_{stamp}/__init__.py"] = (
+        f'"""Private copy of the pythonfmu {pythonfmu_version} runtime (bundled by '
+        'pmlm_model.build)."""\n'
+    ).encode()
+    for n in _PYTHONFMU_RUNTIME:
+        files[f"_pythonfmu_{stamp}/{n}"] = (pfmu / n).read_bytes()
+    src = _fmu_src_dir()
+    support = _rewrite((src / _SUPPORT).read_text(encoding="utf-8"), stamp, _SUPPORT)
+    files[f"_pmlm_fmu_{stamp}.py"] = support.encode("utf-8")
+    module = f"_pmlm_{_snake(name)}_{stamp}"
+    slave = _rewrite((src / FMU_SOURCES[name]).read_text(encoding="utf-8"), stamp,
+                     FMU_SOURCES[name])
+    if not re.search(rf"^class {name}\(\s*Fmi2Slave\s*\)\s*:", slave, re.M):
+        raise BuildError(f"{FMU_SOURCES[name]} must define 'class {name}(Fmi2Slave):'")
+    files[f"{module}.py"] = slave.encode("utf-8")
+    files["slavemodule.txt"] = module.encode()
+    return files, module
+
+
+def _slave_xml(files: dict[str, bytes], module: str, name: str, stamp: str):
+    """pythonfmu's modelDescription (Element) and the slave's VARIABLES table."""
+    prefixes = (f"_pmlm_core_{stamp}", f"_pythonfmu_{stamp}", f"_pmlm_fmu_{stamp}", module)
+    with tempfile.TemporaryDirectory(prefix="pmlm_fmu_") as tmp:
+        for rel, data in files.items():
+            p = Path(tmp, rel)
+            p.parent.mkdir(parents=True, exist_ok=True)
+            p.write_bytes(data)
+        before = set(sys.modules)
+        sys.path.insert(0, tmp)
+        try:
+            importlib.invalidate_caches()
+            mod = importlib.import_module(module)
+            cls = getattr(mod, name)
+            inst = cls(instance_name="pmlm_build", resources=tmp)
+            root = inst.to_xml()
+            table = cls.VARIABLES
+        finally:
+            sys.path.remove(tmp)
+            # drop what this build imported (never modules a loaded FMU is using)
+            for key in [k for k in sys.modules if k.startswith(prefixes) and k not in before]:
+                del sys.modules[key]
+            importlib.invalidate_caches()
+    return root, table
+
+
+def _fmt(value: float) -> str:
+    return f"{value:.16g}"
+
+
+def _complete_xml(root: ET.Element, table, name: str, guid: str) -> bytes:
+    """Add units, descriptions, bounds, ModelStructure and the FMI options; serialise."""
+    from pythonfmu import __version__ as pythonfmu_version
+
+    root.set("guid", guid)
+    root.attrib.pop("generationDateAndTime", None)
+    root.set("generationTool", f"PythonFMU {pythonfmu_version} + pmlm_model.build")
+    cosim = root.find("CoSimulation")
+    cosim.set("modelIdentifier", name)
+    cosim.set("canGetAndSetFMUstate", "true")
+    cosim.set("canSerializeFMUstate", "true")
+    cosim.set("canHandleVariableCommunicationStepSize", "true")
+
+    meta = {v.name: v for v in table}
+    variables = root.find("ModelVariables")
+    svs = list(variables)
+    index = {sv.get("name"): i + 1 for i, sv in enumerate(svs)}
+    if set(index) != set(meta):
+        raise BuildError(f"{name}: registered variables differ from VARIABLES")
+    used_units = set()
+    for sv in svs:
+        v = meta[sv.get("name")]
+        if not v.description:
+            raise BuildError(f"{name}.{v.name}: every variable needs a description")
+        sv.set("description", v.description)
+        typed = sv[0]
+        attrs = dict(typed.attrib)
+        typed.attrib.clear()
+        if v.unit is not None:
+            if v.unit not in UNITS:
+                raise BuildError(f"{name}.{v.name}: unit {v.unit!r} is not in build.UNITS")
+            typed.set("unit", v.unit)
+            used_units.add(v.unit)
+        if v.min is not None:
+            typed.set("min", _fmt(v.min) if typed.tag == "Real" else str(int(v.min)))
+        if v.max is not None:
+            typed.set("max", _fmt(v.max) if typed.tag == "Real" else str(int(v.max)))
+        for k, val in attrs.items():
+            typed.set(k, val)
+
+    if used_units:
+        units = ET.Element("UnitDefinitions")
+        for u in sorted(used_units):
+            unit = ET.SubElement(units, "Unit", {"name": u})
+            ET.SubElement(unit, "BaseUnit",
+                          {k: str(UNITS[u][k]) for k in _BASE_ORDER if k in UNITS[u]})
+        root.insert(list(root).index(cosim) + 1, units)
+
+    params = [v.name for v in table if v.causality == "parameter"]
+    structure = root.find("ModelStructure")
+    for child in list(structure):
+        structure.remove(child)
+    outputs = [v for v in table if v.causality == "output"]
+    if outputs:
+        out_node = ET.SubElement(structure, "Outputs")
+        init_node = ET.SubElement(structure, "InitialUnknowns")
+        for v in sorted(outputs, key=lambda v: index[v.name]):
+            deps = sorted(index[d] for d in v.depends)
+            ET.SubElement(out_node, "Unknown", {
+                "index": str(index[v.name]),
+                "dependencies": " ".join(map(str, deps)),
+            })
+            init = params if v.init_depends is None else v.init_depends
+            ideps = sorted({index[d] for d in (*init, *v.depends)})
+            ET.SubElement(init_node, "Unknown", {
+                "index": str(index[v.name]),
+                "dependencies": " ".join(map(str, ideps)),
+            })
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
+
+
+def _zip_bytes(files: dict[str, bytes]) -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        for arcname in sorted(files):
+            info = zipfile.ZipInfo(arcname, date_time=_ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.create_system = 3
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, files[arcname], compresslevel=9)
+    return buf.getvalue()
+
+
+def _build_one(name: str, digest: str, dest: Path) -> Path:
+    stamp = digest[:12]
+    resources, module = _resources(stamp, name)
+    root, table = _slave_xml(resources, module, name, stamp)
+    files = {f"resources/{k}": v for k, v in resources.items()}
+    files["modelDescription.xml"] = _complete_xml(root, table, name, _guid(digest, name))
+    for f, plat, suffix in _binaries():
+        files[f"binaries/{plat}/{name}{suffix}"] = f.read_bytes()
+    data = _zip_bytes(files)
+
+    from fmpy.validation import validate_fmu
+
+    path = dest / f"{name}.fmu"
+    tmp = dest / f".{name}.fmu.{os.getpid()}.tmp"
+    tmp.write_bytes(data)
+    try:
+        problems = validate_fmu(str(tmp))
+        if problems:
+            raise BuildError(f"{name}.fmu fails fmpy validation:\n  " + "\n  ".join(problems))
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def _check_names(names: Iterable[str] | None) -> list[str]:
+    if not names:
+        return list(FMU_NAMES)
+    out = []
+    for n in names:
+        if n not in FMU_SOURCES:
+            raise ValueError(f"unknown FMU {n!r}; known: {', '.join(FMU_NAMES)}")
+        out.append(n)
+    return out
+
+
+def build_fmus(names: list[str] | None = None, dest: str | Path | None = None) -> list[Path]:
+    """Build the named FMUs (default: all four) into ``dest`` (default build/fmus/).
+
+    Returns the FMU paths. Raises BuildError if an FMU fails fmpy validation.
+    The same sources always give byte-identical files.
+    """
+    names = _check_names(names)
+    dest = Path(dest) if dest is not None else default_dest()
+    dest.mkdir(parents=True, exist_ok=True)
+    digest = source_stamp()
+    return [_build_one(n, digest, dest) for n in names]
+
+
+_GUID_RE = re.compile(rb'\sguid="([^"]*)"')
+
+
+def _stored_guid(path: Path) -> str | None:
+    try:
+        with zipfile.ZipFile(path) as zf:
+            head = zf.read("modelDescription.xml")[:2000]
+    except (OSError, KeyError, zipfile.BadZipFile):
+        return None
+    m = _GUID_RE.search(head)
+    return m.group(1).decode() if m else None
+
+
+def ensure_fmus(dest: str | Path | None = None) -> dict[str, Path]:
+    """All four FMUs in ``dest`` (default build/fmus/), building only missing or stale ones.
+
+    Up to date means the GUID inside the FMU equals the one derived from the
+    current sources, so this costs one hash of the inputs (a few ms) when nothing
+    changed.
+    """
+    dest = Path(dest) if dest is not None else default_dest()
+    digest = source_stamp()
+    out = {}
+    stale = []
+    for n in FMU_NAMES:
+        path = dest / f"{n}.fmu"
+        out[n] = path
+        if _stored_guid(path) != _guid(digest, n):
+            stale.append(n)
+    if stale:
+        dest.mkdir(parents=True, exist_ok=True)
+        for n in stale:
+            _build_one(n, digest, dest)
+    return out
+
+
+# -- documentation -----------------------------------------------------------------
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def variable_table_markdown(fmu_path: str | Path) -> str:
+    """A Markdown table of an FMU's variables, read from its modelDescription.xml."""
+    with zipfile.ZipFile(fmu_path) as zf:
+        root = ET.fromstring(zf.read("modelDescription.xml"))
+    rows = [
+        "| name | causality | type | unit | start | min | max | description |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for sv in root.find("ModelVariables"):
+        typed = sv[0]
+        rows.append("| " + " | ".join(_cell(c) for c in (
+            f"`{sv.get('name')}`",
+            sv.get("causality", "local"),
+            typed.tag,
+            typed.get("unit", ""),
+            typed.get("start", ""),
+            typed.get("min", ""),
+            typed.get("max", ""),
+            sv.get("description", ""),
+        )) + " |")
+    return "\n".join(rows) + "\n"
+
+
+def docs_markdown(fmus: dict[str, Path]) -> str:
+    """The generated part of docs/fmus.md: one variable table per FMU."""
+    parts = []
+    for n in FMU_NAMES:
+        with zipfile.ZipFile(fmus[n]) as zf:
+            root = ET.fromstring(zf.read("modelDescription.xml"))
+        parts.append(f"### {n}\n\n{root.get('description', '')}\n\n"
+                     + variable_table_markdown(fmus[n]))
+    return "\n".join(parts)
+
+
+def update_docs(doc_path: str | Path, fmus: dict[str, Path]) -> bool:
+    """Rewrite the generated section of ``doc_path``; True if the file changed."""
+    doc_path = Path(doc_path)
+    text = doc_path.read_text(encoding="utf-8")
+    start, end = text.index(_DOC_BEGIN) + len(_DOC_BEGIN), text.index(_DOC_END)
+    new = text[:start] + "\n\n" + docs_markdown(fmus) + "\n" + text[end:]
+    if new != text:
+        doc_path.write_text(new, encoding="utf-8")
+    return new != text
+
+
+def generated_docs_section(doc_path: str | Path) -> str:
+    """The generated section as it stands in ``doc_path`` (for the drift test)."""
+    text = Path(doc_path).read_text(encoding="utf-8")
+    start, end = text.index(_DOC_BEGIN) + len(_DOC_BEGIN), text.index(_DOC_END)
+    return text[start:end].strip("\n") + "\n"

@@ -1,0 +1,81 @@
+"""A scenario mapped onto the monolithic continuous-time reference (``pmlm reference``).
+
+FMU parameter names are the core's field names, so the mapping is by name; the
+plant's y0/y_dot0 go to ClosedLoop, h_int has no meaning here, and the
+disturbance's start times string becomes a tuple.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..core import ControllerParams, PlantParams, PMLMError, PulseTrain, Reference
+from ..core.disturbance import parse_times
+from ..monolithic import ClosedLoop, simulate
+from .catalog import CONTROLLER, DISTURBANCE, FMU_TYPES, PLANT, TRAJECTORY, UNITS
+from .results import RunError, RunResult, evaluate
+from .scenario import Scenario, ScenarioError, standard_connections
+
+
+def closed_loop(sc: Scenario) -> ClosedLoop:
+    """The ClosedLoop of a scenario; it must be the standard loop of one FMU per type."""
+    names = {t: sc.instance_of(t) for t in (PLANT, CONTROLLER, TRAJECTORY, DISTURBANCE)}
+    for t in (PLANT, CONTROLLER, TRAJECTORY):
+        if names[t] is None:
+            raise ScenarioError(sc.source, "fmus", f"exactly one {t} for the monolithic reference")
+    if len(sc.fmus) != sum(n is not None for n in names.values()) or \
+            set(sc.connections) != set(standard_connections(sc.fmus)):
+        raise ScenarioError(sc.source, "connections",
+                            "the standard closed loop for the monolithic reference")
+    pp = dict(sc.fmus[names[PLANT]].parameters)
+    y0, yd0 = float(pp.pop("y0", 0.0)), float(pp.pop("y_dot0", 0.0))
+    pp.pop("h_int", None)
+    try:
+        dist = PulseTrain()
+        if names[DISTURBANCE] is not None:
+            dp = dict(sc.fmus[names[DISTURBANCE]].parameters)
+            if "start_times" in dp:
+                dp["start_times"] = parse_times(dp["start_times"])
+            dist = PulseTrain(**dp)
+        return ClosedLoop(
+            plant=PlantParams(**pp),
+            controller=ControllerParams(**sc.fmus[names[CONTROLLER]].parameters),
+            reference=Reference(**sc.fmus[names[TRAJECTORY]].parameters),
+            disturbance=dist, y0=y0, y_dot0=yd0,
+        )
+    except PMLMError as exc:
+        raise ScenarioError(sc.source, "fmus", f"valid parameters ({exc})") from None
+
+
+def run_reference(sc: Scenario) -> RunResult:
+    """Solve the scenario's closed loop with scipy; columns named like the master's."""
+    loop = closed_loop(sc)
+    ex, opt = sc.experiment, sc.reference
+    dt_out = opt.dt_out or ex.step * ex.decimation
+    wall = time.perf_counter()
+    cols: dict[str, np.ndarray] = {}
+    units: dict[str, str] = {}
+    error = None
+    t = np.empty(0)
+    nfev = 0
+    try:
+        r = simulate(loop, ex.stop, ex.start, dt_out, opt.method, opt.rtol, opt.atol)
+        t, nfev = r.t, r.nfev
+        for inst in sc.fmus.values():
+            for var in FMU_TYPES[inst.type].outputs:
+                key = f"{inst.name}.{var}"
+                cols[key] = r.series[var]
+                units[key] = UNITS.get(var, "1")
+    except (PMLMError, RuntimeError) as exc:
+        error = RunError("reference", f"solve_ivp({opt.method})", ex.start, "error", str(exc))
+    wall = time.perf_counter() - wall
+    res = RunResult(
+        scenario=sc, kind="reference", time=t, columns=cols, units=units, steps=nfev,
+        wall_time_s=wall, algorithm=opt.method, step=None,
+        t_end=float(t[-1]) if t.size else ex.start, error=error,
+        extra={"reference": {"method": opt.method, "rtol": opt.rtol, "atol": opt.atol,
+                             "nfev": nfev, "dt_out": dt_out}},
+    )
+    return evaluate(res)

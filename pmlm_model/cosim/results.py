@@ -1,0 +1,268 @@
+"""Run results: checks, verdict and the output files (CSV, summary.json, junit.xml, plots).
+
+The co-simulation master and the monolithic reference both produce a RunResult,
+so ``pmlm run`` and ``pmlm reference`` write the same files with the same columns.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import platform
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from ..metrics import Metrics, compute_metrics
+from .scenario import Scenario
+
+#: The metrics written to summary.json (DESIGN 7 / issue 4).
+METRIC_KEYS = ("y_max", "y_min", "maxe", "rmse", "overshoot", "settling_time",
+               "time_outside_bounds", "v_peak")
+
+
+@dataclass
+class RunError:
+    """Why a run stopped early: FMU instance, FMI call, time and the FMU's logged text."""
+
+    instance: str
+    call: str
+    time: float
+    status: str
+    message: str
+
+    def __str__(self) -> str:
+        text = f"{self.instance}: {self.call} returned {self.status} at t = {self.time:.9g} s"
+        return f"{text}: {self.message}" if self.message else text
+
+
+@dataclass
+class Check:
+    """One requirement: ``value`` compared with ``limit``."""
+
+    name: str
+    limit: Any
+    value: Any
+    passed: bool
+    text: str = ""
+
+
+@dataclass
+class RunResult:
+    """Recorded time series (``columns`` name -> array, ``time`` first) and run facts."""
+
+    scenario: Scenario
+    kind: str  #: "cosimulation" or "reference"
+    time: np.ndarray
+    columns: dict[str, np.ndarray]
+    units: dict[str, str]
+    steps: int
+    wall_time_s: float
+    algorithm: str
+    step: float | None
+    t_end: float
+    error: RunError | None = None
+    warnings: list[str] = field(default_factory=list)
+    extremes: tuple[float, float] | None = None  #: min/max of the bound signal over every step
+    extra: dict[str, Any] = field(default_factory=dict)
+    metrics: Metrics | None = None
+    checks: list[Check] = field(default_factory=list)
+
+    @property
+    def completed(self) -> bool:
+        """True if the run reached its stop time without an error."""
+        return self.error is None
+
+    @property
+    def passed(self) -> bool:
+        """True if the run completed and every check passed."""
+        return self.completed and all(c.passed for c in self.checks)
+
+
+def _fmt(x: float) -> str:
+    return f"{x * 1e3:.3f} mm"
+
+
+def evaluate(result: RunResult) -> RunResult:
+    """Compute the metrics and the checks of ``result`` (in place; returns it)."""
+    sc, ch = result.scenario, result.scenario.checks
+    checks: list[Check] = []
+    stop = sc.experiment.stop
+    checks.append(Check(
+        "completed", stop, result.t_end, result.completed,
+        "ran to the stop time" if result.completed else f"stopped at t = {result.t_end:.6g} s: "
+        f"{result.error}",
+    ))
+    y = result.columns.get(ch.signal) if ch.signal else None
+    yr = result.columns.get(ch.reference) if ch.reference else None
+    if y is not None and yr is not None and y.size:
+        v = result.columns.get(ch.voltage, np.zeros_like(y)) if ch.voltage else np.zeros_like(y)
+        lo, hi = ch.y_bounds or (-math.inf, math.inf)
+        finite = np.isfinite(y)
+        m = compute_metrics(result.time[finite], y[finite], yr[finite], v[finite], lo, hi)
+        if result.extremes is not None:
+            m = replace(m, y_min=min(m.y_min, result.extremes[0]),
+                        y_max=max(m.y_max, result.extremes[1]))
+        result.metrics = m
+        if ch.y_bounds is not None:
+            checks.append(Check("y_max", hi, m.y_max, m.y_max < hi,
+                                f"y_max = {_fmt(m.y_max)} < {_fmt(hi)}"))
+            checks.append(Check("y_min", lo, m.y_min, m.y_min > lo,
+                                f"y_min = {_fmt(m.y_min)} > {_fmt(lo)}"))
+        for name in ("maxe", "rmse", "settling_time"):
+            limit = getattr(ch, name)
+            if limit is None:
+                continue
+            value = getattr(m, name)
+            ok = bool(math.isfinite(value) and value <= limit)
+            checks.append(Check(name, limit, value, ok, f"{name} = {value:.6g} <= {limit:.6g}"))
+    result.checks = checks
+    return result
+
+
+def _json_number(x: Any) -> Any:
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def versions() -> dict[str, str]:
+    """Versions of the project, fmpy, pythonfmu, numpy and Python."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for key, dist in (("pmlm_model", "pmlm-model"), ("fmpy", "fmpy"),
+                      ("pythonfmu", "pythonfmu"), ("numpy", "numpy")):
+        try:
+            out[key] = version(dist)
+        except PackageNotFoundError:
+            out[key] = "not installed"
+    out["python"] = platform.python_version()
+    return out
+
+
+def summary(result: RunResult) -> dict[str, Any]:
+    """The content of summary.json."""
+    sc = result.scenario
+    m = result.metrics.as_dict() if result.metrics else {}
+    return {
+        "scenario": sc.name,
+        "source": sc.source,
+        "kind": result.kind,
+        "description": sc.description,
+        "passed": result.passed,
+        "completed": result.completed,
+        "known_issue": sc.known_issue or None,
+        "paper_says": sc.paper_says or None,
+        "checks": [
+            {"name": c.name, "limit": _json_number(c.limit), "value": _json_number(c.value),
+             "passed": c.passed, "text": c.text}
+            for c in result.checks
+        ],
+        "metrics": {k: _json_number(m.get(k)) for k in METRIC_KEYS},
+        "experiment": {
+            "start": sc.experiment.start, "stop": sc.experiment.stop,
+            "step": result.step, "algorithm": result.algorithm,
+            "t_end": result.t_end,
+        },
+        "steps": result.steps,
+        "samples": int(result.time.size),
+        "wall_time_s": result.wall_time_s,
+        "error": None if result.error is None else {
+            "instance": result.error.instance, "call": result.error.call,
+            "time": result.error.time, "status": result.error.status,
+            "message": result.error.message, "text": str(result.error),
+        },
+        "warnings": result.warnings,
+        **result.extra,
+        "versions": versions(),
+    }
+
+
+def write_csv(result: RunResult, path: Path) -> None:
+    """timeseries.csv: a header row ``name [unit]``, one row per recorded sample."""
+    names = list(result.columns)
+    header = ["time [s]"] + [f"{n} [{result.units.get(n, '1')}]" for n in names]
+    data = np.column_stack([result.time, *(result.columns[n] for n in names)]) \
+        if names else result.time[:, None]
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for row in data.tolist():
+            w.writerow([repr(x) for x in row])
+
+
+def read_csv(path: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, str]]:
+    """Read a timeseries.csv back: (time, columns, units)."""
+    with Path(path).open(encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    header, body = rows[0], np.array(rows[1:], dtype=float).reshape(len(rows) - 1, len(rows[0]))
+    names, units = [], {}
+    for h in header:
+        n, _, u = h.partition(" [")
+        names.append(n)
+        units[n] = u.rstrip("]")
+    cols = {n: body[:, i] for i, n in enumerate(names)}
+    return cols.pop("time"), cols, units
+
+
+def write_junit(result: RunResult, path: Path) -> None:
+    """junit.xml: one test suite per scenario, one test case per check."""
+    name = result.scenario.name
+    fails = sum(not c.passed for c in result.checks)
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>',
+             f'<testsuites tests="{len(result.checks)}" failures="{fails}">',
+             f'  <testsuite name={quoteattr(name)} tests="{len(result.checks)}" '
+             f'failures="{fails}" time="{result.wall_time_s:.3f}">']
+    for c in result.checks:
+        lines.append(f'    <testcase classname={quoteattr(f"{result.kind}.{name}")} '
+                     f'name={quoteattr(c.name)}>')
+        if not c.passed:
+            msg = c.text
+            if result.scenario.known_issue:
+                msg += f" (known issue: {result.scenario.known_issue})"
+            lines.append(f'      <failure message={quoteattr(msg)}/>')
+        lines.append("    </testcase>")
+    lines += ["  </testsuite>", "</testsuites>", ""]
+    path.write_text("\n".join(lines), encoding="utf-8")
+
+
+def write_outputs(result: RunResult, out: Path, plots: bool = True) -> dict[str, Path]:
+    """Write every output file into ``out``; returns name -> path."""
+    out.mkdir(parents=True, exist_ok=True)
+    files = {"timeseries": out / "timeseries.csv", "summary": out / "summary.json",
+             "junit": out / "junit.xml"}
+    write_csv(result, files["timeseries"])
+    write_junit(result, files["junit"])
+    if plots:
+        from .plots import plot_run
+
+        files.update(plot_run(result, out))
+    data = summary(result)
+    data["files"] = {k: p.name for k, p in files.items()}
+    files["summary"].write_text(json.dumps(data, indent=2, allow_nan=False) + "\n",
+                                encoding="utf-8")
+    return files
+
+
+def verdict_line(result: RunResult) -> str:
+    """One line for the terminal: PASS/FAIL, name, key figures, why."""
+    word = "PASS" if result.passed else "FAIL"
+    parts = [f"{word} {result.scenario.name}"]
+    m = result.metrics
+    if m is not None:
+        parts.append(f"y [{m.y_min*1e3:.2f}, {m.y_max*1e3:.2f}] mm  MAXE {m.maxe*1e3:.3f} mm  "
+                     f"RMSE {m.rmse*1e3:.3f} mm")
+    parts.append(f"{result.steps} steps  {result.wall_time_s:.2f} s")
+    failed = [c.text for c in result.checks if not c.passed and c.name != "completed"]
+    if result.error is not None:
+        failed.insert(0, f"error: {result.error}")
+    if failed:
+        parts.append("failed: " + "; ".join(failed))
+    if result.scenario.known_issue and not result.passed:
+        parts.append(f"known issue: {result.scenario.known_issue}")
+    return "  |  ".join(parts)

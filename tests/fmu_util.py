@@ -1,0 +1,112 @@
+"""Test helper: drive one FMU through fmpy's FMU2Slave and capture its log messages."""
+
+from __future__ import annotations
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    calloc,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    free,
+)
+
+_EXTRACTED: dict = {}
+
+
+def unpack(path):
+    """Extract an FMU once per test session; (directory, model description)."""
+    key = str(path)
+    if key not in _EXTRACTED:
+        d = extract(key)
+        _EXTRACTED[key] = (d, read_model_description(d))
+    return _EXTRACTED[key]
+
+
+class Slave:
+    """An FMU2Slave instance with name-based get/set and a list of (status, category, msg)."""
+
+    def __init__(self, path, name="inst", start_time=0.0, params=None):
+        self.dir, self.md = unpack(path)
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.types = {v.name: v.type for v in self.md.modelVariables}
+        self.messages: list[tuple[int, str, str]] = []
+
+        def log(env, inst, status, category, message):
+            self.messages.append(
+                (status, (category or b"").decode(), (message or b"").decode())
+            )
+
+        self._log = fmi2CallbackLoggerTYPE(log)
+        cb = fmi2CallbackFunctions()
+        cb.logger = self._log
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._cb = cb
+        self.fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self.dir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
+        self.fmu.instantiate(loggingOn=True, callbacks=cb)
+        self.t = start_time
+        self.fmu.setupExperiment(startTime=start_time)
+        self.fmu.enterInitializationMode()
+        for k, v in (params or {}).items():
+            self.set(k, v)
+
+    def init(self):
+        self.fmu.exitInitializationMode()
+        return self
+
+    def set(self, name, value):
+        vr = [self.vr[name]]
+        kind = self.types[name]
+        if kind == "Real":
+            self.fmu.setReal(vr, [float(value)])
+        elif kind == "Integer":
+            self.fmu.setInteger(vr, [int(value)])
+        elif kind == "Boolean":
+            self.fmu.setBoolean(vr, [bool(value)])
+        else:
+            self.fmu.setString(vr, [str(value)])
+
+    def get(self, name):
+        vr = [self.vr[name]]
+        kind = self.types[name]
+        if kind == "Real":
+            return self.fmu.getReal(vr)[0]
+        if kind == "Integer":
+            return self.fmu.getInteger(vr)[0]
+        if kind == "Boolean":
+            return self.fmu.getBoolean(vr)[0]
+        value = self.fmu.getString(vr)[0]
+        return value.decode() if isinstance(value, bytes) else value
+
+    def gets(self, names):
+        return [self.get(n) for n in names]
+
+    def step(self, h):
+        self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
+        self.t += h
+
+    def status_step(self, h):
+        """doStep through the raw C function; returns the fmi2Status, advances t on OK."""
+        try:
+            status = self.fmu.fmi2DoStep(self.fmu.component, self.t, h, 1)
+        except FMICallException as exc:
+            status = exc.status
+        if status <= 1:
+            self.t += h
+        return status
+
+    def close(self):
+        try:
+            self.fmu.terminate()
+        except Exception:  # noqa: BLE001 - best effort after an error
+            pass
+        self.fmu.freeInstance()

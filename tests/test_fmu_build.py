@@ -1,0 +1,147 @@
+"""The FMUs: validation, the DESIGN 6 interface contract, reproducibility, docs."""
+
+from __future__ import annotations
+
+import time
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from pmlm_model import build
+
+DOCS = Path(__file__).resolve().parent.parent / "docs" / "fmus.md"
+
+# DESIGN 6: name -> (causality, unit); parameters without unit are None.
+CONTRACT = {
+    "PMLMPlant": {
+        "v": ("input", "V"), "F_ext": ("input", "N"),
+        "y": ("output", "m"), "y_dot": ("output", "m/s"), "y_ddot": ("output", "m/s2"),
+        "F_fric": ("output", "N"), "F_ripple": ("output", "N"), "m_actual": ("output", "kg"),
+        **{k: ("parameter", u) for k, u in {
+            "m": "kg", "dm_amp": "kg", "dm_freq": "rad/s", "R": "Ohm", "kf": "N/A",
+            "ke": "V.s/m", "fv": "N.s/m", "fs": "N", "fc": "N", "vs": "m/s", "A1": "N",
+            "A2": "N", "A3": "N", "w": "rad/m", "v_eps": "m/s", "y0": "m", "y_dot0": "m/s",
+            "h_int": "s"}.items()},
+    },
+    "RobustBoundedController": {
+        **{k: ("input", u) for k, u in {
+            "y": "m", "y_dot": "m/s", "y_ref": "m", "y_ref_dot": "m/s",
+            "y_ref_ddot": "m/s2"}.items()},
+        "v": ("output", "V"), "e": ("output", "m"), "x": ("output", "1"),
+        "x_ref": ("output", "1"), "rho": ("output", "V"), "h_stable": ("output", "s"),
+        **{k: ("parameter", u) for k, u in {
+            "constrained": None, "y_min": "m", "y_max": "m", "Kp": None, "Kv": None,
+            "S": "1/s", "gamma": None, "m_n": "kg", "R_n": "Ohm", "kf_n": "N/A",
+            "ke_n": "V.s/m", "fv_n": "N.s/m", "fs_n": "N", "fc_n": "N", "vs_n": "m/s",
+            "A1_n": "N", "A2_n": "N", "A3_n": "N", "w_n": "rad/m", "v_eps_n": "m/s",
+            "dM_max": "kg", "F_max": "N", "v_max": "V"}.items()},
+    },
+    "Trajectory": {
+        "y_ref": ("output", "m"), "y_ref_dot": ("output", "m/s"),
+        "y_ref_ddot": ("output", "m/s2"), "kind": ("parameter", None),
+        "amplitude": ("parameter", "m"), "omega": ("parameter", "rad/s"),
+        "offset": ("parameter", "m"), "t0": ("parameter", "s"),
+        "rise_time": ("parameter", "s"),
+    },
+    "Disturbance": {
+        "F_ext": ("output", "N"), "start_times": ("parameter", None),
+        "width": ("parameter", "s"), "amplitude": ("parameter", "N"),
+        "alternate": ("parameter", None), "shape": ("parameter", None),
+    },
+}
+TYPES = {"constrained": "Boolean", "kind": "Integer", "shape": "Integer",
+         "alternate": "Boolean", "start_times": "String"}
+
+
+@pytest.mark.parametrize("name", build.FMU_NAMES)
+def test_fmpy_validation_has_zero_problems(fmus, name):
+    assert validate_fmu(str(fmus[name])) == []
+
+
+@pytest.mark.parametrize("name", build.FMU_NAMES)
+def test_interface_contract(fmus, name):
+    md = read_model_description(str(fmus[name]))
+    got = {v.name: v for v in md.modelVariables}
+    assert set(got) == set(CONTRACT[name])
+    for vname, (causality, unit) in CONTRACT[name].items():
+        v = got[vname]
+        assert v.causality == causality, vname
+        assert v.unit == unit, vname
+        assert v.type == TYPES.get(vname, "Real"), vname
+        assert v.description, vname
+    assert md.coSimulation.canGetAndSetFMUstate
+    assert md.coSimulation.canSerializeFMUstate
+    assert md.defaultExperiment is not None
+    assert md.generationDateAndTime is None
+    outputs = {u.variable.name for u in md.outputs}
+    assert outputs == {n for n, (c, _) in CONTRACT[name].items() if c == "output"}
+    assert {u.variable.name for u in md.initialUnknowns} == outputs
+
+
+def test_direct_feedthrough_declared(fmus):
+    md = read_model_description(str(fmus["PMLMPlant"]))
+    deps = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
+    assert deps["y_ddot"] == {"v", "F_ext"}
+    assert deps["y"] == set()
+    md = read_model_description(str(fmus["RobustBoundedController"]))
+    deps = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
+    assert deps["v"] == {"y", "y_dot", "y_ref", "y_ref_dot", "y_ref_ddot"}
+
+
+def test_core_is_bundled_under_private_names(fmus):
+    stamp = build.source_stamp()[:12]
+    with zipfile.ZipFile(fmus["PMLMPlant"]) as zf:
+        names = zf.namelist()
+        module = zf.read("resources/slavemodule.txt").decode()
+        slave = zf.read(f"resources/{module}.py").decode()
+    assert module == f"_pmlm_pmlmplant_{stamp}"
+    assert f"resources/_pmlm_core_{stamp}/plant.py" in names
+    assert not any(n.startswith("resources/pmlm_model") for n in names)
+    assert "import pmlm_model" not in slave and "from pmlm_model" not in slave
+    assert "from pythonfmu" not in slave
+
+
+def test_build_is_byte_reproducible(fmus, tmp_path):
+    again = build.build_fmus(dest=tmp_path)
+    for path in again:
+        assert path.read_bytes() == fmus[path.stem].read_bytes(), path.name
+
+
+def test_ensure_fmus_builds_only_when_needed(fmus, tmp_path):
+    for path in fmus.values():
+        (tmp_path / path.name).write_bytes(path.read_bytes())
+    before = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
+    t0 = time.perf_counter()
+    got = build.ensure_fmus(tmp_path)
+    assert time.perf_counter() - t0 < 0.5
+    assert {p.name: p.stat().st_mtime_ns for p in got.values()} == before
+    (tmp_path / "Trajectory.fmu").unlink()
+    (tmp_path / "Disturbance.fmu").write_bytes(b"not a zip")
+    got = build.ensure_fmus(tmp_path)
+    assert got["Trajectory"].read_bytes() == fmus["Trajectory"].read_bytes()
+    assert got["Disturbance"].read_bytes() == fmus["Disturbance"].read_bytes()
+    assert got["PMLMPlant"].stat().st_mtime_ns == before["PMLMPlant.fmu"]
+
+
+def test_unknown_name_is_rejected(tmp_path):
+    with pytest.raises(ValueError, match="unknown FMU"):
+        build.build_fmus(["NoSuchFMU"], dest=tmp_path)
+
+
+def test_units_are_defined(fmus):
+    for path in fmus.values():
+        with zipfile.ZipFile(path) as zf:
+            root = ET.fromstring(zf.read("modelDescription.xml"))
+        defined = {u.get("name") for u in root.iter("Unit")}
+        used = {e.get("unit") for e in root.iter("Real") if e.get("unit")}
+        assert used <= defined
+
+
+def test_docs_tables_match_the_fmus(fmus):
+    assert build.generated_docs_section(DOCS) == build.docs_markdown(fmus), (
+        "docs/fmus.md is out of date: run `python build_fmus.py --docs`"
+    )
