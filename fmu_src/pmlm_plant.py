@@ -19,8 +19,10 @@ _P = core.PlantParams()
 
 #: Default maximum RK4 sub-step (s). core.integrate also caps the sub-step at
 #: core.stable_substep (2.5/lambda of the regularised friction at rest, ~44 us
-#: with Table 1 values); 1e-5 s keeps the RK4 error far below 1e-9 m.
-H_INT_DEFAULT = 1e-5
+#: with Table 1 values), so the default sub-step is that cap. Its RK4 error in
+#: closed loop is far below the coupling error (measured: same max |dy| against
+#: the monolithic reference as with 10 us, at half the cost).
+H_INT_DEFAULT = 5e-5
 
 _PLANT_FIELDS = (
     "m", "dm_amp", "dm_freq", "R", "kf", "ke", "fv", "fs", "fc", "vs",

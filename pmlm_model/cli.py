@@ -257,6 +257,31 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("names", nargs="*", help="FMU names (default: all)")
     p.add_argument("--dest", default=None, help="output folder (default build/fmus)")
     p.set_defaults(func=_cmd_build)
+
+    # -- interoperability (issue 6): commands live in pmlm_model/interop/ (lazy imports) --
+    def _lazy(module: str, name: str):
+        def run(args: argparse.Namespace) -> int:
+            from importlib import import_module
+
+            return getattr(import_module(f"pmlm_model.interop.{module}"), name)(args)
+        return run
+
+    p = sub.add_parser("export-ssp", help="write the scenario as an SSP 1.0 archive")
+    p.add_argument("scenario", metavar="SCENARIO")
+    p.add_argument("-o", "--output", default=None, help="archive (default <scenario>.ssp)")
+    p.add_argument("--connected-inputs-only", action="store_true",
+                   help="no connectors for undriven inputs (for fmpy.ssp)")
+    p.add_argument("--fmu-dir", default=None, help="where the FMUs are (built if missing)")
+    _add_overrides(p)
+    p.set_defaults(func=_lazy("ssp", "cmd_export_ssp"))
+    p = sub.add_parser("interop", help="our master vs libcosim vs fmpy.ssp: max |dy| per pair")
+    p.add_argument("scenario", metavar="SCENARIO")
+    p.add_argument("--tol", type=float, default=1e-9,
+                   help="exit 1 if a same-coupling (Jacobi) pair differs by more (m)")
+    p.add_argument("--keep", default=None, metavar="DIR", help="keep the exported .ssp files")
+    p.add_argument("--fmu-dir", default=None, help="where the FMUs are (built if missing)")
+    _add_overrides(p)
+    p.set_defaults(func=_lazy("crossrun", "cmd_interop"))
     return parser
 
 

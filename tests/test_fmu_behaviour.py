@@ -34,7 +34,8 @@ def test_plant_low_level_matches_core(fmus):
     p = core.PlantParams(dm_amp=0.5, dm_freq=2.0)
     dt, n, h_int = 2e-3, 150, 1e-5
     ref = core_open_loop(p, dt, n, h_int, y0=0.01)
-    s = Slave(fmus["PMLMPlant"], params={"dm_amp": 0.5, "dm_freq": 2.0, "y0": 0.01}).init()
+    s = Slave(fmus["PMLMPlant"], params={"dm_amp": 0.5, "dm_freq": 2.0, "y0": 0.01,
+                                         "h_int": h_int}).init()
     try:
         assert s.get("y") == 0.01
         for i in range(n):

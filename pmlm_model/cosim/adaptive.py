@@ -1,0 +1,283 @@
+"""Error-controlled variable communication steps with rollback (DESIGN 5, issue 5).
+
+Two algorithms share this frame: "adaptive" (explicit zero-order-hold coupling)
+and "implicit" (the held feedthrough outputs iterated to their end-of-step
+values, so that a stiff loop stays stable at steps far above ``h_stable``).
+
+Each macro step of length h is taken twice from the same saved FMU states
+(fmi2GetFMUstate): once as one Gauss-Seidel step of h, once as two steps of
+h/2. The difference of the coupled state outputs (outputs that depend on no
+input, such as the plant's y and y_dot) estimates the zero-order-hold coupling
+error; the two-half-step result is kept when the error is within tolerance,
+otherwise every FMU is rolled back (fmi2SetFMUstate) and the step retried
+shorter. A doStep that returns fmi2Discard (a trial step that left the bounds,
+say) is also a rejection, as long as the step can still shrink. The next step
+is also bounded by every ``h_stable`` output (the controller's own stability
+limit) and lands on the output grid, where the recorder samples.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+from .master import FMUCallError, Recorder, Slave, System
+from .scenario import Experiment
+
+#: Step growth and shrink limits, and the safety factor on the error-based step.
+GROW, SHRINK, SAFETY = 2.0, 0.2, 0.9
+#: Fraction of the smallest ``h_stable`` output a step may take.
+STABLE_FRACTION = 0.8
+
+
+def _gs_step(order: list[Slave], t: float, h: float) -> None:
+    """One Gauss-Seidel macro step: per slave, inputs from the buffers, doStep, outputs."""
+    for s in order:
+        s.t = t
+        s.set_inputs()
+        s.check("fmi2DoStep", s._do(s.c, t, h, 1))
+        s.t = t + h
+        s.get_outputs()
+
+
+def _state_outputs(system: System) -> list[tuple[Any, int]]:
+    """(buffer, index) of connected outputs that depend on no input (the coupled states)."""
+    used = {(c.src, c.src_var) for c in system.sc.connections}
+    out = []
+    for s in system.slaves.values():
+        for u in s.md.outputs:
+            name = u.variable.name
+            if (s.name, name) in used and u.dependencies == [] and name in s.out_index:
+                out.append((s.out_buf, s.out_index[name]))
+    return out
+
+
+def _feedthrough_links(system: System) -> list[tuple[Any, int]]:
+    """(buffer, index) of connected outputs that depend on inputs (controller.v): the
+    coupling unknowns of the implicit algorithm."""
+    used = {(c.src, c.src_var) for c in system.sc.connections}
+    out = []
+    for s in system.slaves.values():
+        for u in s.md.outputs:
+            name = u.variable.name
+            if (s.name, name) in used and u.dependencies != [] and name in s.out_index:
+                out.append((s.out_buf, s.out_index[name]))
+    return out
+
+
+def _h_stable_outputs(system: System) -> list[tuple[Any, int]]:
+    return [(s.out_buf, s.out_index["h_stable"]) for s in system.slaves.values()
+            if "h_stable" in s.out_index]
+
+
+class AdaptiveStep:
+    """The "adaptive" algorithm; after a run, ``stats`` holds accepted/rejected counts."""
+
+    #: True for the implicit coupling (ImplicitStep).
+    implicit = False
+
+    def __init__(self) -> None:
+        self.steps = 0
+        self.extremes = (math.inf, -math.inf)
+        self.stats: dict[str, Any] = {}
+        self.iterations = 0
+        self._states: list[tuple[Any, int]] = []
+        self._explicit: list[float] = []
+
+    def __call__(
+        self,
+        system: System,
+        ex: Experiment,
+        rec: Recorder,
+        progress: Callable[[int], None] | None,
+        bound: tuple[Any, int] | None,
+    ) -> int:
+        self.system, self.order = system, system.order
+        self.links = _feedthrough_links(system) if self.implicit else []
+        states = _state_outputs(system)
+        stable = [] if self.implicit else _h_stable_outputs(system)
+        rtol, atol = ex.tolerance, ex.abs_tolerance
+        interval = ex.output_interval or 1e-3
+        t, t_stop = ex.start, ex.stop
+        n_out = math.ceil((t_stop - t) / interval - 1e-9)
+        k_out = 1
+        h = min(ex.step, ex.max_step)
+        accepted = rejected = discarded = 0
+        h_lo, h_hi = math.inf, 0.0
+        lo, hi = math.inf, -math.inf
+        bbuf, bi = bound if bound else (None, 0)
+        tick = max(1, ex.n_steps // 200)
+        try:
+            while k_out <= n_out:
+                t_out = min(t_stop, ex.start + k_out * interval)
+                h_cap = ex.max_step
+                for buf, i in stable:
+                    h_cap = min(h_cap, STABLE_FRACTION * buf[i])
+                h = max(ex.min_step, min(h, h_cap))
+                last = t + h >= t_out * (1.0 - 1e-12) - 1e-15
+                if last:
+                    h = t_out - t
+                saved = system.get_state()
+                try:
+                    err = self._trial(states, saved, t, h, rtol, atol)
+                except FMUCallError as exc:
+                    system.set_state(saved)
+                    system.free_state(saved)
+                    if exc.error.status != "discard" or h <= ex.min_step:
+                        raise
+                    rejected += 1
+                    discarded += 1
+                    h = max(ex.min_step, 0.25 * h)
+                    continue
+                if err > 1.0 and h > ex.min_step:
+                    system.set_state(saved)
+                    system.free_state(saved)
+                    rejected += 1
+                    h = max(ex.min_step, h * max(SHRINK, SAFETY / math.sqrt(err)))
+                    continue
+                system.free_state(saved)
+                accepted += 1
+                h_lo, h_hi = min(h_lo, h), max(h_hi, h)
+                t = t_out if last else t + h
+                if bbuf is not None:
+                    lo, hi = min(lo, bbuf[bi]), max(hi, bbuf[bi])
+                if last:
+                    rec.sample(t)
+                    k_out += 1
+                h_new = h * min(GROW, SAFETY / math.sqrt(max(err, 1e-12)))
+                h = h_new if not last else max(h, h_new)
+                if progress is not None and accepted % tick == 0:
+                    progress(int((t - ex.start) / (t_stop - ex.start) * ex.n_steps))
+        finally:
+            self.steps = accepted
+            self.extremes = (lo, hi)
+            self.stats = {
+                "accepted_steps": accepted, "rejected_steps": rejected,
+                "discarded_trials": discarded,
+                "smallest_step": h_lo if accepted else None,
+                "largest_step": h_hi if accepted else None,
+                "tolerance": rtol, "abs_tolerance": atol,
+            }
+            if self.implicit:
+                self.stats["coupling_iterations"] = self.iterations
+            if progress is not None:
+                progress(ex.n_steps)
+        return accepted
+
+    def _trial(self, states: list[tuple[Any, int]], saved: dict[str, Any], t: float, h: float,
+               rtol: float, atol: float) -> float:
+        """Step h once and h/2 twice from ``saved``; leaves the h/2 result in place and
+        returns the error norm of the coupled states (<= 1 is within tolerance)."""
+        self._advance(t, h)
+        big = [buf[i] for buf, i in states]
+        self.system.set_state(saved)
+        half = 0.5 * h
+        self._advance(t, half)
+        self._advance(t + half, half)
+        return _error_norm(big, states, rtol, atol)
+
+    def _advance(self, t: float, h: float) -> None:
+        """One macro step of the coupling (explicit: one Gauss-Seidel step)."""
+        _gs_step(self.order, t, h)
+
+
+def _error_norm(ref: list[float], states: list[tuple[Any, int]], rtol: float,
+                atol: float) -> float:
+    """max |a - b| / (atol + rtol max(|a|, |b|)) over the coupled states (inf for NaN)."""
+    err = 0.0
+    for a, (buf, i) in zip(ref, states):
+        b = buf[i]
+        d = abs(a - b) / (atol + rtol * max(abs(a), abs(b)))
+        if not d <= err:  # also catches NaN
+            err = d if math.isfinite(d) else math.inf
+    return err
+
+
+class ImplicitStep(AdaptiveStep):
+    """The "implicit" algorithm: the feedthrough outputs held over a step (the
+    controller's v) are solved for their end-of-step values, u = G(u), by Newton
+    iteration with rollback (G: restore, hold u, one Gauss-Seidel step, read the
+    feedthrough outputs again). This is a backward-Euler coupling: stable for
+    steps far beyond ``h_stable``.
+
+    Error estimate (embedded, no step doubling): the first evaluation G(u0), with
+    u0 the outputs at the step start, is the explicit Gauss-Seidel step. Forward
+    and backward zero-order holds err by about the same amount in opposite
+    directions, so their difference is a (conservative) estimate of the coupling
+    error of the step.
+    """
+
+    implicit = True
+    #: Newton iterations per step, and the relative residual that ends them.
+    MAX_ITER, RTOL = 12, 1e-9
+
+    def _trial(self, states: list[tuple[Any, int]], saved: dict[str, Any], t: float, h: float,
+               rtol: float, atol: float) -> float:
+        self._states = states
+        self._advance(t, h)
+        return _error_norm(self._explicit, states, rtol, atol)
+
+    def _g(self, state: dict[str, Any], u: list[float], t: float, h: float,
+           restore: bool) -> list[float]:
+        if restore:
+            self.system.set_state(state)
+        for (buf, i), val in zip(self.links, u):
+            buf[i] = val
+        _gs_step(self.order, t, h)
+        self.iterations += 1
+        return [buf[i] for buf, i in self.links]
+
+    def _advance(self, t: float, h: float) -> None:
+        if not self.links:
+            _gs_step(self.order, t, h)
+            self._explicit = [buf[i] for buf, i in self._states]
+            return
+        state = self.system.get_state()
+        try:
+            u0 = [buf[i] for buf, i in self.links]
+            r0 = [a - b for a, b in zip(u0, self._g(state, u0, t, h, False))]
+            self._explicit = [buf[i] for buf, i in self._states]
+            if self._converged(r0, u0):
+                return
+            u1 = [a + 1e-6 * (1.0 + abs(a)) for a in u0]
+            r1 = [a - b for a, b in zip(u1, self._g(state, u1, t, h, True))]
+            for _ in range(self.MAX_ITER):
+                if self._converged(r1, u1):
+                    return
+                u2 = []
+                for a0, a1, q0, q1 in zip(u0, u1, r0, r1):
+                    slope = (q1 - q0) / (a1 - a0) if a1 != a0 and q1 != q0 else 1.0
+                    u2.append(a1 - q1 / slope)
+                u0, r0 = u1, r1
+                u1, r1 = self._damped(state, u0, u2, t, h)
+            raise FMUCallError(_not_converged(self.order[-1], t, r1))
+        finally:
+            self.system.free_state(state)
+
+    def _damped(self, state: dict[str, Any], u_prev: list[float], u_new: list[float],
+                t: float, h: float) -> tuple[list[float], list[float]]:
+        """Evaluate at u_new; on a discarded step (a bound left) halve the update."""
+        for _ in range(6):
+            try:
+                g = self._g(state, u_new, t, h, True)
+                return u_new, [a - b for a, b in zip(u_new, g)]
+            except FMUCallError as exc:
+                if exc.error.status != "discard":
+                    raise
+                u_new = [0.5 * (a + b) for a, b in zip(u_prev, u_new)]
+        g = self._g(state, u_new, t, h, True)
+        return u_new, [a - b for a, b in zip(u_new, g)]
+
+    def _converged(self, r: list[float], u: list[float]) -> bool:
+        return all(abs(q) <= self.RTOL * (1.0 + abs(a)) for q, a in zip(r, u))
+
+
+def _not_converged(slave: Slave, t: float, r: list[float]) -> Any:
+    from .results import RunError
+
+    return RunError(slave.name, "implicit coupling", t, "discard",
+                    f"Newton iteration did not converge (residual {max(map(abs, r)):.3g})")
+
+
+__all__ = ["AdaptiveStep", "ImplicitStep"]

@@ -1,0 +1,448 @@
+"""Scenario files (TOML): schema, loading and validation.
+
+A scenario file has these tables (only ``[experiment]`` stop/step and ``[fmus]`` are
+required)::
+
+    [scenario]      name, description, paper_says, known_issue   (strings)
+    [experiment]    start, stop, step,
+                    algorithm ("gauss-seidel" | "jacobi" | "adaptive" | "implicit"),
+                    output_interval (s, recording decimation; adaptive: the output grid)
+                    adaptive/implicit: tolerance (relative), abs_tolerance (absolute),
+                    min_step, max_step (s); ``step`` is then the first step tried
+    [fmus.NAME]     type = "PMLMPlant" | "RobustBoundedController" | "Trajectory" | "Disturbance"
+                    parameters = { Kp = 120.0, ... }   (FMU parameter names, DESIGN 6)
+    [[connections]] from = "plant.y", to = "controller.y"
+                    (optional; default: the standard closed loop)
+    [checks]        y_bounds = [-0.101, 0.101]  (y must stay strictly inside)
+                    maxe, rmse, settling_time   (upper limits, m / m / s)
+                    signal = "plant.y", reference = "trajectory.y_ref", voltage = "controller.v"
+    [reference]     method, rtol, atol, dt_out  (the monolithic reference, ``pmlm reference``)
+
+Every error is a ScenarioError naming the file, the key and what was expected.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from .catalog import (
+    CONTROLLER,
+    DISTURBANCE,
+    FMU_TYPES,
+    PLANT,
+    STANDARD_LOOP,
+    TRAJECTORY,
+)
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+#: Algorithms the master knows: fixed-step Gauss-Seidel and Jacobi; "adaptive"
+#: (error-controlled variable steps with rollback, Gauss-Seidel coupling) and
+#: "implicit" (the same, with the held controller output iterated to its
+#: end-of-step value: stable near the bound at large steps).
+ALGORITHMS = ("gauss-seidel", "jacobi", "adaptive", "implicit")
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override is invalid; the message names file, key, expectation."""
+
+    def __init__(self, source: str, key: str, expected: str, got: object = None) -> None:
+        self.source, self.key, self.expected = source, key, expected
+        msg = f"{source}: {key}: expected {expected}"
+        if got is not None:
+            msg += f", got {got!r}"
+        super().__init__(msg)
+
+
+@dataclass(frozen=True)
+class FmuInstance:
+    """One FMU instance of a scenario: its name, type and parameter values."""
+
+    name: str
+    type: str
+    parameters: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Connection:
+    """Output ``src.src_var`` drives input ``dst.dst_var``."""
+
+    src: str
+    src_var: str
+    dst: str
+    dst_var: str
+
+    def __str__(self) -> str:
+        return f"{self.src}.{self.src_var} -> {self.dst}.{self.dst_var}"
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """Start, stop, communication step, algorithm and output interval (s)."""
+
+    start: float = 0.0
+    stop: float = 1.0
+    step: float = 1e-4
+    algorithm: str = "gauss-seidel"
+    output_interval: float | None = None
+    tolerance: float = 1e-4
+    abs_tolerance: float = 1e-6
+    min_step: float = 1e-9
+    max_step: float = 1e-3
+
+    @property
+    def decimation(self) -> int:
+        """Record every n-th macro step (n >= 1)."""
+        if self.output_interval is None:
+            return max(1, int(round(1e-3 / self.step))) if self.step < 1e-3 else 1
+        return max(1, int(round(self.output_interval / self.step)))
+
+    @property
+    def n_records(self) -> int:
+        """Rows the recorder needs (fixed steps: decimated steps; adaptive: the output grid)."""
+        if self.algorithm in ("adaptive", "implicit"):
+            interval = self.output_interval or 1e-3
+            return math.ceil((self.stop - self.start) / interval - 1e-9) + 3
+        return self.n_steps // self.decimation + 3
+
+    @property
+    def n_steps(self) -> int:
+        """Number of macro steps from start to stop (the last one may be shorter)."""
+        return max(1, math.ceil((self.stop - self.start) / self.step - 1e-9))
+
+
+@dataclass(frozen=True)
+class Checks:
+    """Requirements on the run: bounds on ``signal`` and upper limits on metrics."""
+
+    y_bounds: tuple[float, float] | None = None
+    maxe: float | None = None
+    rmse: float | None = None
+    settling_time: float | None = None
+    signal: str = ""
+    reference: str = ""
+    voltage: str = ""
+
+
+@dataclass(frozen=True)
+class ReferenceOptions:
+    """Options of the monolithic reference (scipy solve_ivp)."""
+
+    method: str = "Radau"
+    rtol: float = 1e-8
+    atol: float = 1e-10
+    dt_out: float | None = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario."""
+
+    name: str
+    source: str
+    description: str
+    fmus: dict[str, FmuInstance]
+    connections: tuple[Connection, ...]
+    experiment: Experiment
+    checks: Checks
+    reference: ReferenceOptions = field(default_factory=ReferenceOptions)
+    paper_says: str = ""
+    known_issue: str = ""
+
+    def instance_of(self, type_name: str) -> str | None:
+        """Name of the only instance of ``type_name`` (None if there is not exactly one)."""
+        names = [n for n, f in self.fmus.items() if f.type == type_name]
+        return names[0] if len(names) == 1 else None
+
+    def with_overrides(
+        self,
+        sets: list[str] | None = None,
+        step: float | None = None,
+        stop: float | None = None,
+        algorithm: str | None = None,
+    ) -> Scenario:
+        """A copy with command-line overrides applied (validated like the file)."""
+        src = "command line"
+        exp = self.experiment
+        if step is not None:
+            exp = replace(exp, step=_number(src, "--step", step, positive=True))
+        if stop is not None:
+            exp = replace(exp, stop=_number(src, "--stop", stop))
+        if algorithm is not None:
+            if algorithm not in ALGORITHMS:
+                raise ScenarioError(src, "--algorithm", f"one of {', '.join(ALGORITHMS)}",
+                                    algorithm)
+            exp = replace(exp, algorithm=algorithm)
+        if not exp.stop > exp.start:
+            raise ScenarioError(src, "--stop", f"a stop time > start = {exp.start}", exp.stop)
+        fmus = dict(self.fmus)
+        for item in sets or ():
+            key, sep, text = item.partition("=")
+            inst, dot, pname = key.strip().partition(".")
+            if not sep or not dot or not pname:
+                raise ScenarioError(src, f"--set {item}", "INSTANCE.PARAMETER=VALUE")
+            if inst not in fmus:
+                raise ScenarioError(src, f"--set {key}", f"an FMU instance ({', '.join(fmus)})",
+                                    inst)
+            value = _parse_value(text.strip())
+            f = fmus[inst]
+            checked = _param(src, f"--set {key}", f.type, pname.strip(), value)
+            fmus[inst] = replace(f, parameters={**f.parameters, pname.strip(): checked})
+        return replace(self, experiment=exp, fmus=fmus)
+
+
+def _parse_value(text: str) -> Any:
+    """A --set value: a TOML value (number, true/false, "string"), else a bare string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _number(src: str, key: str, value: Any, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(src, key, "a finite number", value)
+    if positive and not value > 0:
+        raise ScenarioError(src, key, "a number > 0", value)
+    return float(value)
+
+
+def _string(src: str, key: str, value: Any) -> str:
+    if not isinstance(value, str):
+        raise ScenarioError(src, key, "a string", value)
+    return value
+
+
+def _table(src: str, key: str, value: Any) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise ScenarioError(src, key, "a table", value)
+    return value
+
+
+def _only(src: str, prefix: str, table: dict[str, Any], allowed: tuple[str, ...]) -> None:
+    for k in table:
+        if k not in allowed:
+            where = f"{prefix}.{k}" if prefix else k
+            raise ScenarioError(src, where, f"one of the keys {', '.join(allowed)} (unknown key)")
+
+
+def _param(src: str, key: str, type_name: str, pname: str, value: Any) -> Any:
+    """Check one FMU parameter value against its type; returns the value for the FMU."""
+    ptypes = FMU_TYPES[type_name].parameters
+    if pname not in ptypes:
+        raise ScenarioError(
+            src, key, f"a parameter of {type_name} ({', '.join(ptypes)})", pname
+        )
+    want = ptypes[pname]
+    if want is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(src, key, "a boolean (true/false)", value)
+        return value
+    if want is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(src, key, "an integer", value)
+        return value
+    if want is str:  # the disturbance's start times: "7, 9, 11" or [7, 9, 11]
+        if isinstance(value, list) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+        ):
+            return ", ".join(repr(float(v)) for v in value)
+        if isinstance(value, str):
+            from ..core.disturbance import parse_times
+            from ..core.errors import ParameterError
+
+            try:
+                parse_times(value)
+            except ParameterError as exc:
+                raise ScenarioError(src, key, "numbers separated by commas", value) from exc
+            return value
+        raise ScenarioError(src, key, "a list of times or a string like \"7, 9, 11\"", value)
+    return _number(src, key, value)
+
+
+def _endpoint(
+    src: str, key: str, text: Any, fmus: dict[str, FmuInstance], kind: str
+) -> tuple[str, str]:
+    s = _string(src, key, text)
+    inst, dot, var = s.partition(".")
+    if not dot or inst not in fmus:
+        raise ScenarioError(src, key, f"INSTANCE.VARIABLE, INSTANCE one of {', '.join(fmus)}", s)
+    ft = FMU_TYPES[fmus[inst].type]
+    names = ft.outputs if kind == "output" else ft.inputs
+    if var not in names:
+        raise ScenarioError(src, key, f"an {kind} of {ft.name} ({', '.join(names) or 'none'})", var)
+    return inst, var
+
+
+def standard_connections(fmus: dict[str, FmuInstance]) -> tuple[Connection, ...]:
+    """The standard closed loop between the (single) instances of each type present."""
+    by_type: dict[str, list[str]] = {}
+    for n, f in fmus.items():
+        by_type.setdefault(f.type, []).append(n)
+    out = []
+    for st, so, dt, di in STANDARD_LOOP:
+        if len(by_type.get(st, [])) == 1 and len(by_type.get(dt, [])) == 1:
+            out.append(Connection(by_type[st][0], so, by_type[dt][0], di))
+    return tuple(out)
+
+
+def parse_scenario(data: dict[str, Any], source: str, name: str) -> Scenario:
+    """Validate a parsed TOML document; ``source`` names it in errors."""
+    src = source
+    _only(src, "", data, ("scenario", "experiment", "fmus", "connections", "checks", "reference"))
+
+    meta = _table(src, "scenario", data.get("scenario", {}))
+    _only(src, "scenario", meta, ("name", "description", "paper_says", "known_issue"))
+    for k, v in meta.items():
+        _string(src, f"scenario.{k}", v)
+
+    if "experiment" not in data:
+        raise ScenarioError(src, "experiment", "an [experiment] table with stop and step")
+    ex = _table(src, "experiment", data["experiment"])
+    _only(src, "experiment", ex, ("start", "stop", "step", "algorithm", "output_interval",
+                                  "tolerance", "abs_tolerance", "min_step", "max_step"))
+    for k in ("stop", "step"):
+        if k not in ex:
+            raise ScenarioError(src, f"experiment.{k}", "a number (required)")
+    start = _number(src, "experiment.start", ex.get("start", 0.0))
+    stop = _number(src, "experiment.stop", ex["stop"])
+    step = _number(src, "experiment.step", ex["step"], positive=True)
+    if not stop > start:
+        raise ScenarioError(src, "experiment.stop", f"a stop time > start = {start}", stop)
+    algorithm = _string(src, "experiment.algorithm", ex.get("algorithm", "gauss-seidel"))
+    if algorithm not in ALGORITHMS:
+        raise ScenarioError(src, "experiment.algorithm", f"one of {', '.join(ALGORITHMS)}",
+                            algorithm)
+    out_iv = None
+    if "output_interval" in ex:
+        out_iv = _number(src, "experiment.output_interval", ex["output_interval"], positive=True)
+    adaptive = {k: _number(src, f"experiment.{k}", ex[k], positive=True)
+                for k in ("tolerance", "abs_tolerance", "min_step", "max_step") if k in ex}
+    experiment = Experiment(start, stop, step, algorithm, out_iv, **adaptive)
+    if not experiment.min_step <= experiment.max_step:
+        raise ScenarioError(src, "experiment.min_step",
+                            f"min_step <= max_step = {experiment.max_step}", experiment.min_step)
+
+    if "fmus" not in data:
+        raise ScenarioError(src, "fmus", "a [fmus.NAME] table per FMU instance")
+    fmus: dict[str, FmuInstance] = {}
+    for iname, spec in _table(src, "fmus", data["fmus"]).items():
+        key = f"fmus.{iname}"
+        spec = _table(src, key, spec)
+        _only(src, key, spec, ("type", "parameters"))
+        tname = _string(src, f"{key}.type", spec.get("type"))
+        if tname not in FMU_TYPES:
+            raise ScenarioError(src, f"{key}.type", f"an FMU type ({', '.join(FMU_TYPES)})", tname)
+        params = _table(src, f"{key}.parameters", spec.get("parameters", {}))
+        checked = {p: _param(src, f"{key}.parameters.{p}", tname, p, v) for p, v in params.items()}
+        fmus[iname] = FmuInstance(iname, tname, checked)
+    if not fmus:
+        raise ScenarioError(src, "fmus", "at least one FMU instance")
+
+    if "connections" in data:
+        conns = []
+        raw = data["connections"]
+        if not isinstance(raw, list):
+            raise ScenarioError(src, "connections", "an array of tables {from, to}", raw)
+        for i, c in enumerate(raw):
+            key = f"connections[{i}]"
+            c = _table(src, key, c)
+            _only(src, key, c, ("from", "to"))
+            s, so = _endpoint(src, f"{key}.from", c.get("from"), fmus, "output")
+            d, di = _endpoint(src, f"{key}.to", c.get("to"), fmus, "input")
+            conns.append(Connection(s, so, d, di))
+        connections = tuple(conns)
+    else:
+        connections = standard_connections(fmus)
+    seen: dict[tuple[str, str], Connection] = {}
+    for c in connections:
+        if (c.dst, c.dst_var) in seen:
+            raise ScenarioError(src, "connections", f"one source per input ({c.dst}.{c.dst_var})")
+        seen[(c.dst, c.dst_var)] = c
+
+    ch = _table(src, "checks", data.get("checks", {}))
+    _only(src, "checks", ch, ("y_bounds", "maxe", "rmse", "settling_time", "signal",
+                              "reference", "voltage"))
+    bounds = None
+    if "y_bounds" in ch:
+        b = ch["y_bounds"]
+        if not (isinstance(b, list) and len(b) == 2):
+            raise ScenarioError(src, "checks.y_bounds", "[y_min, y_max] (m)", b)
+        lo = _number(src, "checks.y_bounds[0]", b[0])
+        hi = _number(src, "checks.y_bounds[1]", b[1])
+        if not lo < hi:
+            raise ScenarioError(src, "checks.y_bounds", "y_min < y_max", b)
+        bounds = (lo, hi)
+    limits = {k: _number(src, f"checks.{k}", ch[k], positive=True)
+              for k in ("maxe", "rmse", "settling_time") if k in ch}
+    plant, ctrl, traj = (next((n for n, f in fmus.items() if f.type == t), None)
+                         for t in (PLANT, CONTROLLER, TRAJECTORY))
+    signals = {}
+    for k, default, kind in (("signal", f"{plant}.y", "output"),
+                             ("reference", f"{traj}.y_ref", "output"),
+                             ("voltage", f"{ctrl}.v", "output")):
+        text = ch.get(k, default)
+        if k not in ch and text.startswith("None."):
+            signals[k] = ""
+            continue
+        inst, var = _endpoint(src, f"checks.{k}", text, fmus, kind)
+        signals[k] = f"{inst}.{var}"
+    if (bounds or limits) and not (signals["signal"] and signals["reference"]):
+        raise ScenarioError(src, "checks", "a signal and a reference (plant and trajectory FMUs)")
+    checks = Checks(bounds, limits.get("maxe"), limits.get("rmse"), limits.get("settling_time"),
+                    signals["signal"], signals["reference"], signals["voltage"])
+
+    rf = _table(src, "reference", data.get("reference", {}))
+    _only(src, "reference", rf, ("method", "rtol", "atol", "dt_out"))
+    ref = ReferenceOptions(
+        _string(src, "reference.method", rf.get("method", "Radau")),
+        _number(src, "reference.rtol", rf.get("rtol", 1e-8), positive=True),
+        _number(src, "reference.atol", rf.get("atol", 1e-10), positive=True),
+        _number(src, "reference.dt_out", rf["dt_out"], positive=True) if "dt_out" in rf else None,
+    )
+    return Scenario(
+        name=meta.get("name", name),
+        source=source,
+        description=meta.get("description", ""),
+        fmus=fmus,
+        connections=connections,
+        experiment=experiment,
+        checks=checks,
+        reference=ref,
+        paper_says=meta.get("paper_says", ""),
+        known_issue=meta.get("known_issue", ""),
+    )
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file (raises ScenarioError)."""
+    p = Path(path)
+    src = str(p)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(src, "file", "a readable scenario file", exc.strerror) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(src, "toml", f"valid TOML ({exc})") from None
+    return parse_scenario(data, src, p.stem)
+
+
+def find_scenarios(folder: str | Path = "scenarios") -> list[Path]:
+    """The scenario files of a folder, sorted by name."""
+    return sorted(Path(folder).glob("*.toml"))
+
+
+__all__ = [
+    "ALGORITHMS", "CONTROLLER", "DISTURBANCE", "PLANT", "TRAJECTORY", "Checks", "Connection",
+    "Experiment", "FmuInstance", "ReferenceOptions", "Scenario", "ScenarioError",
+    "load_scenario", "parse_scenario", "standard_connections", "find_scenarios",
+]

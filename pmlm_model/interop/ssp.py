@@ -1,0 +1,260 @@
+"""SSP 1.0 export of a scenario (``pmlm export-ssp``) and schema validation.
+
+The archive holds
+
+- ``SystemStructure.ssd``: one ``Component`` per FMU instance with a ``Connector`` per
+  input and output (type Real and the unit of the built modelDescription), the
+  scenario's connections, the unit definitions, and ``DefaultExperiment``
+  (start, stop; plus an OSP annotation with the fixed step, which libcosim reads);
+- ``resources/<Type>.fmu``: each FMU type used, once;
+- ``resources/<instance>.ssv``: the scenario's parameters of that instance as an SSV
+  parameter set (named after the scenario), bound to the component by a
+  ``ParameterBinding``. Component-level bindings with bare FMU variable names are
+  what libcosim reads (it ignores system-level bindings and ``prefix``).
+"""
+
+from __future__ import annotations
+
+import io
+import zipfile
+from pathlib import Path
+from typing import Any
+from xml.etree import ElementTree as ET
+
+from ..cosim.scenario import Scenario
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+for _p, _u in NS.items():
+    ET.register_namespace(_p, _u)
+
+_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+class SSPError(RuntimeError):
+    """The exported archive failed schema validation (message lists the problems)."""
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+def _num(x: float) -> str:
+    return repr(float(x))
+
+
+def _unit_of(var: Any) -> str | None:
+    if var.unit:
+        return var.unit
+    if var.declaredType is not None and var.declaredType.unit:
+        return var.declaredType.unit
+    return None
+
+
+def _units_element(parent: ET.Element, prefix: str, names: set[str], defs: dict[str, Any]) -> None:
+    if not names:
+        return
+    units = ET.SubElement(parent, _q(prefix, "Units"))
+    for name in sorted(names):
+        u = ET.SubElement(units, _q("ssc", "Unit"), name=name)
+        attrs = {}
+        bu = defs.get(name).baseUnit if defs.get(name) is not None else None
+        if bu is not None:
+            for k in _BASE_UNITS:
+                if getattr(bu, k, 0):
+                    attrs[k] = str(getattr(bu, k))
+            if bu.factor not in (None, 1.0):
+                attrs["factor"] = _num(bu.factor)
+            if bu.offset not in (None, 0.0):
+                attrs["offset"] = _num(bu.offset)
+        ET.SubElement(u, _q("ssc", "BaseUnit"), **attrs)
+
+
+def _xml_bytes(root: ET.Element) -> bytes:
+    ET.indent(root)
+    return ET.tostring(root, encoding="utf-8", xml_declaration=True) + b"\n"
+
+
+def ssv_value(vtype: str, value: Any) -> str:
+    """A parameter value as SSV writes it (xs:double, xs:int, xs:boolean, xs:string)."""
+    if vtype == "Real":
+        return _num(value)
+    if vtype == "Integer":
+        return str(int(value))
+    if vtype == "Boolean":
+        return "true" if value else "false"
+    return str(value)
+
+
+def _ssv(set_name: str, params: dict[str, Any], md_vars: dict[str, Any],
+         unit_defs: dict[str, Any]) -> bytes:
+    root = ET.Element(_q("ssv", "ParameterSet"), version="1.0", name=set_name)
+    plist = ET.SubElement(root, _q("ssv", "Parameters"))
+    used: set[str] = set()
+    for pname, value in params.items():
+        var = md_vars[pname]
+        p = ET.SubElement(plist, _q("ssv", "Parameter"), name=pname)
+        attrs = {"value": ssv_value(var.type, value)}
+        if var.type == "Real" and (u := _unit_of(var)):
+            attrs["unit"] = u
+            used.add(u)
+        ET.SubElement(p, _q("ssv", var.type), **attrs)
+    _units_element(root, "ssv", used, unit_defs)
+    return _xml_bytes(root)
+
+
+def build_ssp(sc: Scenario, fmu_paths: dict[str, Path],
+              unconnected_inputs: bool = True) -> dict[str, bytes]:
+    """The archive's members (name -> bytes) for a scenario and its built FMUs.
+
+    ``unconnected_inputs=False`` leaves out the connectors of inputs that no
+    connection drives (they keep their start values either way). fmpy 0.3's SSP
+    runner needs that: it wires an unconnected input connector to the source of the
+    component's previous connected input (quickstart: ``controller.v -> plant.F_ext``).
+    """
+    driven = {(c.dst, c.dst_var) for c in sc.connections}
+    from fmpy import read_model_description
+
+    mds = {t: read_model_description(str(fmu_paths[t]))
+           for t in sorted({f.type for f in sc.fmus.values()})}
+    unit_defs = {u.name: u for md in mds.values() for u in md.unitDefinitions}
+    ex = sc.experiment
+    members: dict[str, bytes] = {}
+    root = ET.Element(_q("ssd", "SystemStructureDescription"), version="1.0", name=sc.name,
+                      generationTool="pmlm-model (pmlm export-ssp)")
+    if sc.description:
+        root.set("description", sc.description)
+    system = ET.SubElement(root, _q("ssd", "System"), name=sc.name)
+    elements = ET.SubElement(system, _q("ssd", "Elements"))
+    used_units: set[str] = set()
+    for inst in sc.fmus.values():
+        md = mds[inst.type]
+        md_vars = {v.name: v for v in md.modelVariables}
+        comp = ET.SubElement(elements, _q("ssd", "Component"), name=inst.name,
+                             type="application/x-fmu-sharedlibrary",
+                             source=f"resources/{inst.type}.fmu")
+        conns = ET.SubElement(comp, _q("ssd", "Connectors"))
+        for v in md.modelVariables:
+            if v.causality not in ("input", "output"):
+                continue
+            if (v.causality == "input" and not unconnected_inputs
+                    and (inst.name, v.name) not in driven):
+                continue
+            c = ET.SubElement(conns, _q("ssd", "Connector"), name=v.name, kind=v.causality)
+            attrs = {}
+            if v.type == "Real" and (u := _unit_of(v)):
+                attrs["unit"] = u
+                used_units.add(u)
+            ET.SubElement(c, _q("ssc", v.type), **attrs)
+        if inst.parameters:
+            ssv_name = f"resources/{inst.name}.ssv"
+            members[ssv_name] = _ssv(sc.name, inst.parameters, md_vars, unit_defs)
+            binds = ET.SubElement(comp, _q("ssd", "ParameterBindings"))
+            ET.SubElement(binds, _q("ssd", "ParameterBinding"), source=ssv_name)
+    if sc.connections:
+        cs = ET.SubElement(system, _q("ssd", "Connections"))
+        for c in sc.connections:
+            ET.SubElement(cs, _q("ssd", "Connection"), startElement=c.src,
+                          startConnector=c.src_var, endElement=c.dst, endConnector=c.dst_var)
+    _units_element(root, "ssd", used_units, unit_defs)
+    de = ET.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=_num(ex.start),
+                       stopTime=_num(ex.stop))
+    ann = ET.SubElement(ET.SubElement(de, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
+                        type="com.opensimulationplatform")
+    alg = ET.SubElement(ann, _q("osp", "Algorithm"))
+    ET.SubElement(alg, _q("osp", "FixedStepAlgorithm"), baseStepSize=_num(ex.step))
+    members["SystemStructure.ssd"] = _xml_bytes(root)
+    for t in mds:
+        members[f"resources/{t}.fmu"] = Path(fmu_paths[t]).read_bytes()
+    return members
+
+
+def export_ssp(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
+               dest: str | Path | None = None, unconnected_inputs: bool = True) -> Path:
+    """Write ``dest`` (default ``<scenario>.ssp``), validate it, and return its path.
+
+    ``unconnected_inputs``: see ``build_ssp``.
+    """
+    if fmu_paths is None:
+        from ..build import ensure_fmus
+
+        fmu_paths = ensure_fmus()
+    dest = Path(dest) if dest is not None else Path(f"{sc.name}.ssp")
+    members = build_ssp(sc, fmu_paths, unconnected_inputs)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name in ["SystemStructure.ssd", *sorted(n for n in members
+                                                    if n != "SystemStructure.ssd")]:
+            zf.writestr(zipfile.ZipInfo(name, _ZIP_DATE), members[name],
+                        compress_type=zipfile.ZIP_DEFLATED)
+    dest.write_bytes(buf.getvalue())
+    problems = validate_ssp(dest)
+    if problems:
+        raise SSPError(f"{dest}: not valid SSP 1.0:\n" + "\n".join(problems))
+    return dest
+
+
+def _schema_dir() -> Path:
+    import fmpy
+
+    return Path(fmpy.__file__).resolve().parent / "ssp" / "schema"
+
+
+def validate_ssp(path: str | Path) -> list[str]:
+    """Problems of an .ssp against fmpy's SSP 1.0 schemas (SSD and every SSV); [] if valid.
+
+    Also checks that every ``source`` the SSD references is in the archive.
+    """
+    from lxml import etree
+
+    schemas = {kind: etree.XMLSchema(file=str(_schema_dir() / f"SystemStructure{kind}.xsd"))
+               for kind in ("Description", "ParameterValues")}
+    problems: list[str] = []
+    with zipfile.ZipFile(path) as zf:
+        names = set(zf.namelist())
+        if "SystemStructure.ssd" not in names:
+            return ["SystemStructure.ssd: missing"]
+        docs = [("SystemStructure.ssd", "Description")]
+        docs += [(n, "ParameterValues") for n in sorted(names) if n.endswith(".ssv")]
+        for name, kind in docs:
+            tree = etree.fromstring(zf.read(name))
+            schema = schemas[kind]
+            if not schema.validate(tree):
+                problems += [f"{name}:{e.line}: {e.message}" for e in schema.error_log]
+        ssd = etree.fromstring(zf.read("SystemStructure.ssd"))
+        for el in ssd.iter():
+            src = el.get("source")
+            if src is not None and src not in names:
+                problems.append(f"SystemStructure.ssd: {el.tag.split('}')[1]} source {src!r} "
+                                "is not in the archive")
+    return problems
+
+
+def cmd_export_ssp(args: Any) -> int:
+    """``pmlm export-ssp SCENARIO [-o FILE.ssp]``."""
+    from ..cli import EXIT_OK, _bad_input, _load_all
+    from ..cosim.scenario import ScenarioError
+
+    args.scenarios = [args.scenario]
+    try:
+        (sc,) = _load_all(args)
+    except ScenarioError as exc:
+        return _bad_input(exc)
+    fmus = None
+    if args.fmu_dir:
+        from ..build import ensure_fmus
+
+        fmus = ensure_fmus(args.fmu_dir)
+    path = export_ssp(sc, fmus, args.output,
+                      unconnected_inputs=not args.connected_inputs_only)
+    n = sum(len(f.parameters) for f in sc.fmus.values())
+    print(f"{path}: {len(sc.fmus)} components, {len(sc.connections)} connections, "
+          f"{n} parameters, start {sc.experiment.start:g} s, stop {sc.experiment.stop:g} s, "
+          f"step {sc.experiment.step:g} s; valid against fmpy's SSP 1.0 schemas")
+    return EXIT_OK
