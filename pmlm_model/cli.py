@@ -75,6 +75,10 @@ def _run(args: argparse.Namespace, plots: bool) -> int:
 
                 fmus = ensure_fmus()
             res = run_scenario(sc, fmus, progress=not args.quiet)
+            if sc.checks.max_dy is not None:
+                from .cosim.reference import attach_reference_dy, run_reference
+
+                attach_reference_dy(res, run_reference(sc))
             out = _out_dir(args, sc.name, len(scenarios))
             write_outputs(res, out, plots=plots)
             passed += res.passed
@@ -151,7 +155,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     from .cosim.master import run_scenario
     from .cosim.plots import plot_compare
-    from .cosim.reference import run_reference
+    from .cosim.reference import attach_reference_dy, run_reference
     from .cosim.results import write_outputs
     from .cosim.scenario import ScenarioError
 
@@ -168,26 +172,23 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         return _bad_input(exc)
     out = Path(args.out) if args.out else Path("results") / f"{sc.name}-compare"
+    attach_reference_dy(cos, ref)
     write_outputs(cos, out / "cosimulation")
     write_outputs(ref, out / "reference")
     sig = sc.checks.signal
-    n = min(cos.time.size, ref.time.size)
-    if n == 0 or sig not in cos.columns or sig not in ref.columns:
+    dy_max, t_at = cos.extra["reference_max_abs_dy"], cos.extra["reference_max_abs_dy_time"]
+    if not np.isfinite(dy_max):
         print(f"{sc.name}: nothing to compare (cosimulation: {cos.error}, reference: {ref.error})")
         return EXIT_FAIL
-    t = cos.time[:n]
-    y_ref = np.interp(t, ref.time, ref.columns[sig])
-    dy = np.abs(cos.columns[sig][:n] - y_ref)
-    dy_max = float(np.nanmax(dy)) if np.isfinite(dy).any() else float("nan")
-    i = int(np.nanargmax(dy)) if np.isfinite(dy).any() else 0
-    plot_compare(t, cos.columns[sig][:n], y_ref, sc.name, out)
-    data = {"scenario": sc.name, "signal": sig, "max_abs_dy": dy_max, "at_time": float(t[i]),
+    plot_compare(cos.time, cos.columns[sig], np.interp(cos.time, ref.time, ref.columns[sig]),
+                 sc.name, out)
+    data = {"scenario": sc.name, "signal": sig, "max_abs_dy": dy_max, "at_time": t_at,
             "step": sc.experiment.step, "algorithm": sc.experiment.algorithm,
             "cosimulation_completed": cos.completed,
             "cosimulation_error": None if cos.error is None else str(cos.error),
             "t_end": cos.t_end}
     (out / "compare.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    print(f"{sc.name}: max |dy| = {dy_max*1e3:.6f} mm at t = {t[i]:.4f} s "
+    print(f"{sc.name}: max |dy| = {dy_max*1e3:.6f} mm at t = {t_at:.4f} s "
           f"({sc.experiment.algorithm}, step {sc.experiment.step:g} s"
           f"{'' if cos.completed else ', co-simulation stopped: ' + str(cos.error)})")
     if args.tol is not None:
@@ -207,7 +208,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
 def _add_overrides(p: argparse.ArgumentParser) -> None:
     p.add_argument("--step", type=float, default=None, help="communication step (s)")
     p.add_argument("--stop", type=float, default=None, help="stop time (s)")
-    p.add_argument("--algorithm", default=None, help="gauss-seidel (default) or jacobi")
+    p.add_argument("--algorithm", default=None,
+                   help="gauss-seidel, jacobi, adaptive or implicit (default: the scenario's)")
     p.add_argument("--set", action="append", default=[], metavar="FMU.PARAM=VALUE",
                    help="override an FMU parameter (repeatable)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

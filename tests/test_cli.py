@@ -62,10 +62,9 @@ def test_quickstart_end_to_end(tmp_path, fmu_dir, capsys) -> None:
 
 
 def test_constrained_experiment_sine_stays_inside_at_a_fixed_step(tmp_path, fmu_dir) -> None:
-    """paper_exp_sine_constrained runs at its fixed step; shortened to 7.5 s: the first
-    peak (6.3 s) and the first push (7 s). The full 16 s run passes too (see the report).
-    The two step scenarios and paper_sim_sine_constrained cannot run at a fixed step
-    (DESIGN 5, known_issue in their files)."""
+    """paper_exp_sine_constrained runs at its fixed step (its peak is 6 mm from the bound,
+    h_stable >= 0.26 ms); shortened to 7.5 s: the first peak (6.3 s) and the first push
+    (7 s). The other constrained scenarios need the implicit algorithm (test_adaptive.py)."""
     out = tmp_path / "c"
     rc = main(["check", str(SCENARIOS / "paper_exp_sine_constrained.toml"), "--stop", "7.5",
                "--out", str(out), "--fmu-dir", fmu_dir, "--quiet"])
@@ -73,6 +72,8 @@ def test_constrained_experiment_sine_stays_inside_at_a_fixed_step(tmp_path, fmu_
     assert rc == 0 and s["passed"], s["checks"]
     assert -0.101 < s["metrics"]["y_min"] and s["metrics"]["y_max"] < 0.101
     assert s["metrics"]["y_max"] > 0.094
+    (dy,) = [c for c in s["checks"] if c["name"] == "reference_dy"]
+    assert dy["passed"] and s["reference_max_abs_dy"] < 1e-4
 
 
 def test_unconstrained_disturbed_experiment_violates_the_bound(tmp_path, fmu_dir) -> None:
@@ -112,18 +113,25 @@ def test_fmu_error_mid_run_keeps_partial_results(tmp_path, fmu_dir, capsys) -> N
 
 
 def test_known_issue_is_in_the_verdict(tmp_path, fmu_dir, capsys) -> None:
+    """A scenario's known_issue is shown with a failed verdict and kept in summary.json."""
+    text = (SCENARIOS / "quickstart.toml").read_text().replace(
+        "[scenario]\n", '[scenario]\nknown_issue = "y_max set below the reference"\n')
+    src = tmp_path / "known.toml"
+    src.write_text(text)
     out = tmp_path / "k"
-    rc = main(["run", str(SCENARIOS / "paper_sim_step_constrained.toml"), "--stop", "0.05",
-               "--out", str(out), "--fmu-dir", fmu_dir, "--quiet", "--no-plots"])
+    rc = main(["run", str(src), "--set", "controller.y_max=0.03", "--out", str(out),
+               "--fmu-dir", fmu_dir, "--quiet", "--no-plots"])
     assert rc == 1
-    assert "known issue: DESIGN 5" in capsys.readouterr().out
+    assert "known issue: y_max set below the reference" in capsys.readouterr().out
     s = _summary(out)
-    assert s["known_issue"].startswith("DESIGN 5") and s["error"]["instance"] == "controller"
+    assert s["known_issue"] == "y_max set below the reference"
+    assert s["error"]["instance"] == "controller"
 
 
 def test_several_scenarios_print_one_line_each_and_a_total(tmp_path, fmu_dir, capsys) -> None:
     rc = main(["run", str(SCENARIOS / "quickstart.toml"),
                str(SCENARIOS / "paper_exp_step_constrained.toml"), "--stop", "0.2",
+               "--algorithm", "gauss-seidel",  # the step diverges at a fixed step (DESIGN 5)
                "--out", str(tmp_path), "--fmu-dir", fmu_dir, "--quiet", "--no-plots"])
     assert rc == 1
     lines = capsys.readouterr().out.strip().splitlines()

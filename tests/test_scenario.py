@@ -74,7 +74,7 @@ BAD = [
     # (replace this, with that, words the message must contain)
     ('description = "ok"', 'description = "ok"\ncolour = "red"',
      ["scenario.colour", "unknown key"]),
-    ("[experiment]", "[experiment]\ntolerance = 1e-6", ["experiment.tolerance", "unknown key"]),
+    ("[experiment]", "[experiment]\ntolerence = 1e-6", ["experiment.tolerence", "unknown key"]),
     ("stop = 0.1", 'stop = "soon"', ["experiment.stop", "a finite number", "soon"]),
     ("stop = 0.1", "stop = 0.0", ["experiment.stop", "> start"]),
     ("step = 1e-4", "step = 0.0", ["experiment.step", "> 0"]),
@@ -142,4 +142,3 @@ def test_list_shows_every_scenario(capsys) -> None:
     out = capsys.readouterr().out
     for name in [*PAPER, "quickstart"]:
         assert name in out
-    assert "known issue" in out

@@ -49,6 +49,31 @@ def closed_loop(sc: Scenario) -> ClosedLoop:
         raise ScenarioError(sc.source, "fmus", f"valid parameters ({exc})") from None
 
 
+def max_abs_dy(cos: RunResult, ref: RunResult, signal: str) -> tuple[float, float]:
+    """max |y_cosim - y_reference| of ``signal`` over the co-simulation's samples, and when.
+
+    The reference is interpolated linearly onto the co-simulation's times; nan if
+    either run recorded nothing of the signal.
+    """
+    n = cos.time.size
+    if n == 0 or signal not in cos.columns or signal not in ref.columns or ref.time.size == 0:
+        return float("nan"), float("nan")
+    t = cos.time
+    dy = np.abs(cos.columns[signal] - np.interp(t, ref.time, ref.columns[signal]))
+    if not np.isfinite(dy).any():
+        return float("nan"), float("nan")
+    i = int(np.nanargmax(dy))
+    return float(dy[i]), float(t[i])
+
+
+def attach_reference_dy(cos: RunResult, ref: RunResult) -> RunResult:
+    """Put max |dy| against ``ref`` into ``cos`` (summary.json) and re-evaluate its checks."""
+    dy, at = max_abs_dy(cos, ref, cos.scenario.checks.signal)
+    cos.extra["reference_max_abs_dy"] = dy
+    cos.extra["reference_max_abs_dy_time"] = at
+    return evaluate(cos)
+
+
 def run_reference(sc: Scenario) -> RunResult:
     """Solve the scenario's closed loop with scipy; columns named like the master's."""
     loop = closed_loop(sc)

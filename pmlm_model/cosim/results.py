@@ -113,6 +113,12 @@ def evaluate(result: RunResult) -> RunResult:
                                 f"y_max = {_fmt(m.y_max)} < {_fmt(hi)}"))
             checks.append(Check("y_min", lo, m.y_min, m.y_min > lo,
                                 f"y_min = {_fmt(m.y_min)} > {_fmt(lo)}"))
+        if ch.max_dy is not None:
+            dy = result.extra.get("reference_max_abs_dy", math.nan)
+            checks.append(Check("reference_dy", ch.max_dy, dy,
+                                bool(math.isfinite(dy) and dy <= ch.max_dy),
+                                f"max |dy| against the monolithic reference = {dy:.3g} m "
+                                f"<= {ch.max_dy:.3g} m"))
         for name in ("maxe", "rmse", "settling_time"):
             limit = getattr(ch, name)
             if limit is None:

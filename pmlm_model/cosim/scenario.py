@@ -15,6 +15,8 @@ required)::
                     (optional; default: the standard closed loop)
     [checks]        y_bounds = [-0.101, 0.101]  (y must stay strictly inside)
                     maxe, rmse, settling_time   (upper limits, m / m / s)
+                    max_dy  (m: max |y - y_ref| against the monolithic reference,
+                             which the run then also solves)
                     signal = "plant.y", reference = "trajectory.y_ref", voltage = "controller.v"
     [reference]     method, rtol, atol, dt_out  (the monolithic reference, ``pmlm reference``)
 
@@ -126,6 +128,7 @@ class Checks:
     maxe: float | None = None
     rmse: float | None = None
     settling_time: float | None = None
+    max_dy: float | None = None  #: limit on max |y - y_reference| (m); runs the reference
     signal: str = ""
     reference: str = ""
     voltage: str = ""
@@ -368,7 +371,7 @@ def parse_scenario(data: dict[str, Any], source: str, name: str) -> Scenario:
         seen[(c.dst, c.dst_var)] = c
 
     ch = _table(src, "checks", data.get("checks", {}))
-    _only(src, "checks", ch, ("y_bounds", "maxe", "rmse", "settling_time", "signal",
+    _only(src, "checks", ch, ("y_bounds", "maxe", "rmse", "settling_time", "max_dy", "signal",
                               "reference", "voltage"))
     bounds = None
     if "y_bounds" in ch:
@@ -381,7 +384,7 @@ def parse_scenario(data: dict[str, Any], source: str, name: str) -> Scenario:
             raise ScenarioError(src, "checks.y_bounds", "y_min < y_max", b)
         bounds = (lo, hi)
     limits = {k: _number(src, f"checks.{k}", ch[k], positive=True)
-              for k in ("maxe", "rmse", "settling_time") if k in ch}
+              for k in ("maxe", "rmse", "settling_time", "max_dy") if k in ch}
     plant, ctrl, traj = (next((n for n, f in fmus.items() if f.type == t), None)
                          for t in (PLANT, CONTROLLER, TRAJECTORY))
     signals = {}
@@ -397,7 +400,8 @@ def parse_scenario(data: dict[str, Any], source: str, name: str) -> Scenario:
     if (bounds or limits) and not (signals["signal"] and signals["reference"]):
         raise ScenarioError(src, "checks", "a signal and a reference (plant and trajectory FMUs)")
     checks = Checks(bounds, limits.get("maxe"), limits.get("rmse"), limits.get("settling_time"),
-                    signals["signal"], signals["reference"], signals["voltage"])
+                    limits.get("max_dy"), signals["signal"], signals["reference"],
+                    signals["voltage"])
 
     rf = _table(src, "reference", data.get("reference", {}))
     _only(src, "reference", rf, ("method", "rtol", "atol", "dt_out"))
