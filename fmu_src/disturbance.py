@@ -22,10 +22,10 @@ class Disturbance(Fmi2Slave):
 
     VARIABLES = (
         Var("F_ext", REAL, OUTPUT, None, "N", "Disturbance force at the current time, +y positive"),
-        Var("start_times", STRING, PARAMETER, "7,9,11,13", None,
+        Var("start_times", STRING, PARAMETER, ",".join(f"{t:g}" for t in _D.start_times), None,
             "Pulse start times in s, separated by commas or spaces"),
         Var("width", REAL, PARAMETER, _D.width, "s", "Duration of each pulse (> 0)", min=0.0),
-        Var("amplitude", REAL, PARAMETER, 5.0, "N", "Peak force of each pulse"),
+        Var("amplitude", REAL, PARAMETER, _D.amplitude, "N", "Peak force of each pulse"),
         Var("alternate", BOOLEAN, PARAMETER, _D.alternate, None,
             "Flip the sign of every second pulse"),
         Var("shape", INTEGER, PARAMETER, _D.shape, None, "0 rectangular, 1 raised cosine",

@@ -196,6 +196,22 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return EXIT_OK if cos.completed else EXIT_FAIL
 
 
+def _cmd_report(args: argparse.Namespace) -> int:
+    from .report import write_report
+
+    md = write_report(Path(args.docs), Path(args.work),
+                      compare_algorithms=not args.no_comparison, stability=not args.no_stability)
+    print(f"wrote {md}")
+    return EXIT_OK
+
+
+def _cmd_stability(args: argparse.Namespace) -> int:
+    from .stability import study_markdown
+
+    print(study_markdown(), end="")
+    return EXIT_OK
+
+
 def _cmd_build(args: argparse.Namespace) -> int:
     from .build import build_fmus
 
@@ -254,6 +270,17 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--fmu-dir", default=None, help="where the FMUs are (built if missing)")
     _add_overrides(p)
     p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("report", help="run the paper scenarios, write docs/reproduction.md")
+    p.add_argument("--docs", default="docs", help="folder of the report (default docs/)")
+    p.add_argument("--work", default="results/report", help="where the runs' files go")
+    p.add_argument("--no-comparison", action="store_true",
+                   help="skip the explicit-vs-implicit comparison (saves ~10 minutes)")
+    p.add_argument("--no-stability", action="store_true", help="skip the stability study")
+    p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("stability", help="largest stable fixed step near the bound (DESIGN 5)")
+    p.set_defaults(func=_cmd_stability)
 
     p = sub.add_parser("build", help="build the FMUs into build/fmus/")
     p.add_argument("names", nargs="*", help="FMU names (default: all)")

@@ -1,11 +1,22 @@
 """The monolithic continuous-time reference on the paper's simulation cases."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from pmlm_model.core import ControllerParams, MassError, PlantParams, Reference, ReferenceKind
+from pmlm_model.cosim.reference import closed_loop
+from pmlm_model.cosim.scenario import load_scenario
 from pmlm_model.monolithic import ClosedLoop, simulate
-from pmlm_model.paper import sim_case
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+
+
+def sim_case(name: str) -> tuple[ClosedLoop, float]:
+    """(loop, stop time) of a paper scenario file."""
+    sc = load_scenario(SCENARIOS / f"{name}.toml")
+    return closed_loop(sc), sc.experiment.stop
 
 Y_MIN, Y_MAX = -0.101, 0.101
 

@@ -32,10 +32,11 @@ class PulseTrain:
     """Force pulses of ``width`` s and peak ``amplitude`` N starting at ``start_times``.
 
     ``alternate`` flips the sign of every second pulse. ``shape`` is 0 for a
-    rectangular pulse, 1 for a raised cosine (C1, peak at mid-width).
+    rectangular pulse, 1 for a raised cosine (C1, peak at mid-width). Defaults: the
+    paper's push times, and no force (amplitude 0).
     """
 
-    start_times: tuple[float, ...] = ()
+    start_times: tuple[float, ...] = (7.0, 9.0, 11.0, 13.0)
     width: float = 0.2
     amplitude: float = 0.0
     alternate: bool = False
