@@ -256,7 +256,7 @@ def test_reset_gives_a_fresh_run(fmus):
 
 
 def test_instances_do_not_share_state(fmus):
-    a = Slave(fmus["PMLMPlant"], name="a").init()
+    a = Slave(fmus["PMLMPlant"], name="a", params={"h_int": 1e-5}).init()
     b = Slave(fmus["PMLMPlant"], name="b", params={"y0": 0.02}).init()
     c = Slave(fmus["PMLMPlant"], name="c").init()
     try:
