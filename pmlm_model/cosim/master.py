@@ -347,10 +347,20 @@ def _progress(total: int, name: str) -> Callable[[int], None] | None:
     return update
 
 
-def _fixed_step(jacobi: bool):
-    def run(system: System, ex: Experiment, rec: Recorder,
-            progress: Callable[[int], None] | None, bound: tuple[Any, int] | None) -> int:
-        """Fixed communication step; returns the number of macro steps done."""
+class FixedStep:
+    """Fixed communication step, Gauss-Seidel or Jacobi. After a run: ``steps`` done,
+    ``extremes`` (min, max) of the bound signal over every step."""
+
+    def __init__(self, jacobi: bool) -> None:
+        self.jacobi = jacobi
+        self.steps = 0
+        self.extremes = (math.inf, -math.inf)
+        self.stats: dict[str, Any] = {}
+
+    def __call__(self, system: System, ex: Experiment, rec: Recorder,
+                 progress: Callable[[int], None] | None, bound: tuple[Any, int] | None) -> int:
+        """Step from start to stop; returns the number of macro steps done."""
+        jacobi = self.jacobi
         order = system.order
         n, h0, t0, stop, d = ex.n_steps, ex.step, ex.start, ex.stop, rec.decimation
         tick = max(1, n // 200)
@@ -404,13 +414,11 @@ def _fixed_step(jacobi: bool):
                     progress(k)
             k = n
         finally:
-            run.steps = k  # type: ignore[attr-defined]
-            run.extremes = (lo, hi)  # type: ignore[attr-defined]
+            self.steps = k
+            self.extremes = (lo, hi)
             if progress is not None:
                 progress(n)
         return n
-
-    return run
 
 
 def _adaptive() -> Any:
@@ -427,8 +435,8 @@ def _implicit() -> Any:
 
 #: Algorithm name -> runner factory.
 ALGORITHMS: dict[str, Callable[[], Any]] = {
-    "gauss-seidel": lambda: _fixed_step(jacobi=False),
-    "jacobi": lambda: _fixed_step(jacobi=True),
+    "gauss-seidel": lambda: FixedStep(jacobi=False),
+    "jacobi": lambda: FixedStep(jacobi=True),
     "adaptive": _adaptive,
     "implicit": _implicit,
 }
@@ -500,7 +508,7 @@ def run_scenario(
     else:
         t, cols_d = rec.series()
         units = rec.units
-    extremes = getattr(runner, "extremes", None)
+    extremes: tuple[float, float] | None = runner.extremes
     if extremes is not None and not math.isfinite(extremes[0]):
         extremes = None
     t_end = error.time if error is not None else ex.stop
@@ -509,6 +517,6 @@ def run_scenario(
         wall_time_s=wall, algorithm=ex.algorithm, step=ex.step, t_end=t_end, error=error,
         warnings=warnings, extremes=extremes,
         extra={"gauss_seidel_order": [s.name for s in system.order],
-               "output_interval": ex.step * ex.decimation, **getattr(runner, "stats", {})},
+               "output_interval": ex.step * ex.decimation, **runner.stats},
     )
     return evaluate(res)
