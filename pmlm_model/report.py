@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -47,10 +48,11 @@ EXPLAIN = {
         "in the step case, and our nominal model compensates friction and ripple exactly "
         "(the plant equals the nominal model up to the mass variation)."),
     "paper_sim_sine_constrained": (
-        "Matches: inside the bounds throughout, peak 100 mm, and after the initial 50 mm "
-        "error is gone the tracking error is of the order of micrometres (the paper: "
-        "+-0.02 mm). The initial transient is slower than the paper's 0.2 s for the same "
-        "reason as in the step case (rate S = 1)."),
+        "Matches: inside the bounds throughout and peak 100 mm. The initial 50 mm error "
+        "decays more slowly than the paper's 0.2 s, for the same reason as in the step case "
+        "(rate S = 1): the steady column (from 2 s on) still holds its tail, and the error "
+        "keeps falling to well below the paper's +-0.02 mm (below 0.2 um after 5 s in the "
+        "monolithic reference, tests/test_monolithic.py)."),
     "paper_exp_step_unconstrained": (
         "The paper's figure is measured on its rig; in this model the baseline with "
         "Kp = 120 behaves like the simulation case: no overshoot, slow approach."),
@@ -149,7 +151,9 @@ def _figure(pair: str, runs: dict[str, Any], path: Path) -> None:
     axes[0].set(ylabel="position y (mm)", title=f"{pair.replace('_', ' ')}: co-simulation")
     axes[1].set(ylabel="error y - y_ref (mm)")
     axes[2].set(ylabel="voltage v (V)", xlabel="time (s)")
-    axes[2].set_yscale("symlog", linthresh=100.0)
+    if max(float(np.nanmax(np.abs(runs[n].columns[runs[n].scenario.checks.voltage])))
+           for n in PAIRS[pair]) > 1e3:
+        axes[2].set_yscale("symlog", linthresh=100.0)
     for a in axes:
         a.grid(True, alpha=0.3)
         a.legend(loc="best", fontsize=8)
@@ -198,6 +202,7 @@ def collect(docs: Path, work: Path, compare_algorithms: bool = True,
         "algorithm_comparison": comparison, "stability_study": study,
         "figures": {p: f"figures/{p}.png" for p in PAIRS},
         "total_wall_time_s": round(time.perf_counter() - t0, 1),
+        "load_average_at_end": round(os.getloadavg()[0], 2), "cores": os.cpu_count(),
     }
 
 
@@ -281,7 +286,11 @@ def render(data: dict[str, Any]) -> str:
             out.append(f"| {r['scenario']} | {r['algorithm']} | {r['accepted_steps']} "
                        f"| {r['rejected_steps']} | {_sci(r['smallest_step'])} "
                        f"| {r['wall_time_s']} | {_sci(r['max_abs_dy'])} |")
-        out += ["", "The paper scenarios therefore use `implicit` where the reference comes "
+        out += ["", "Wall times depend on what else the machine runs (see the end of this "
+                "page); the step counts are the load-independent comparison. The explicit "
+                "steps stay below h_stable, microseconds near the bound, for as long as the "
+                "reference stays there; the implicit ones are limited by accuracy only.",
+                "", "The paper scenarios therefore use `implicit` where the reference comes "
                 "close to the bound; `paper_exp_sine_constrained` (peak 6 mm from the bound, "
                 "h_stable >= 0.26 ms) and the unconstrained baselines run at a fixed 0.1 ms "
                 "Gauss-Seidel step.", ""]
@@ -300,13 +309,17 @@ def render(data: dict[str, Any]) -> str:
             "",
             "h_stable is a safe estimate (the measured limit is 1.2-3.5 times larger) and it "
             "tightens as the peak approaches the bound, where the derivative gain in y grows "
-            "like (1 + x^2). A digital controller at the paper's gains cannot hold a "
-            "reference within 5 mm (10 kHz) or 10 mm (1 kHz) of the bound without a voltage "
-            "limit; with a limit (v_max = 48 V or 300 V) it stays inside the bounds even "
-            "1 mm away, at the price of a larger tracking error while the voltage saturates.",
+            "like (1 + x^2). Of the gaps tried, a digital controller at the paper's gains "
+            "without a voltage limit holds a reference peaking 5 mm from the bound at 10 kHz "
+            "and 10 mm at 1 kHz, and no closer; with a limit (v_max = 48 V or 300 V) it stays "
+            "inside the bounds even 1 mm away, at the price of a larger tracking error while "
+            "the voltage saturates.",
             "",
         ]
-    out.append(f"Total time to produce this report: {data['total_wall_time_s']} s.")
+    load = data.get("load_average_at_end")
+    out.append(f"Total time to produce this report: {data['total_wall_time_s']} s"
+               + (f" (1-minute load average at the end {load} on {data.get('cores')} cores)."
+                  if load is not None else " on a 2-core machine shared with other jobs."))
     return "\n".join(out) + "\n"
 
 
