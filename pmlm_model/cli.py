@@ -311,6 +311,40 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--fmu-dir", default=None, help="where the FMUs are (built if missing)")
     _add_overrides(p)
     p.set_defaults(func=_lazy("crossrun", "cmd_interop"))
+
+    # -- Monte Carlo campaigns and sweeps on Dask (issue 7): pmlm_model/campaign.py (lazy) --
+    def _campaign(name: str):
+        def run(args: argparse.Namespace) -> int:
+            from . import campaign
+
+            return getattr(campaign, name)(args)
+        return run
+
+    for name, text in (("campaign", "Monte Carlo campaign over the scenario's [campaign] table"),
+                       ("sweep", "grid over FMU parameters: ultimate tracking error per point")):
+        p = sub.add_parser(name, help=text)
+        p.add_argument("scenario", metavar="SCENARIO")
+        if name == "campaign":
+            p.add_argument("--samples", type=int, default=None,
+                           help="number of samples (default: [campaign] samples, else 100)")
+            p.add_argument("--seed", type=int, default=None,
+                           help="random seed (default: [campaign] seed, else 0)")
+        else:
+            p.add_argument("--param", action="append", default=[], metavar="FMU.PARAM=V1,V2,..",
+                           help="grid values of a parameter (repeatable: Cartesian product)")
+            p.add_argument("--settle", type=float, default=None,
+                           help="ultimate error = max |e| for t >= SETTLE s "
+                                "(default: the last half of the run)")
+        p.add_argument("--workers", type=int, default=2,
+                       help="local Dask worker processes, 1 thread each (0: in-process)")
+        p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="an existing dask.distributed scheduler instead of a local cluster")
+        p.add_argument("--out", default=None,
+                       help=f"output folder (default results/<scenario>-{name}/)")
+        p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+        p.add_argument("--fmu-dir", default=None, help="where the FMUs are (built if missing)")
+        _add_overrides(p)
+        p.set_defaults(func=_campaign(f"cmd_{name}"))
     return parser
 
 

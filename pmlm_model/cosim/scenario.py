@@ -19,6 +19,8 @@ required)::
                              which the run then also solves)
                     signal = "plant.y", reference = "trajectory.y_ref", voltage = "controller.v"
     [reference]     method, rtol, atol, dt_out  (the monolithic reference, ``pmlm reference``)
+    [campaign]      Monte Carlo campaign (``pmlm campaign``): parsed and validated by
+                    pmlm_model.campaign, ignored by ``pmlm run``
 
 Every error is a ScenarioError naming the file, the key and what was expected.
 """
@@ -299,7 +301,9 @@ def standard_connections(fmus: dict[str, FmuInstance]) -> tuple[Connection, ...]
 def parse_scenario(data: dict[str, Any], source: str, name: str) -> Scenario:
     """Validate a parsed TOML document; ``source`` names it in errors."""
     src = source
-    _only(src, "", data, ("scenario", "experiment", "fmus", "connections", "checks", "reference"))
+    # [campaign] is read by pmlm_model.campaign (pmlm campaign), not here
+    _only(src, "", data, ("scenario", "experiment", "fmus", "connections", "checks", "reference",
+                          "campaign"))
 
     meta = _table(src, "scenario", data.get("scenario", {}))
     _only(src, "scenario", meta, ("name", "description", "paper_says", "known_issue"))

@@ -1,0 +1,156 @@
+"""Monte Carlo campaigns and sweeps on Dask (issue 7), end to end through main([...]).
+
+The scenarios are the paper experiment's with a very short window (20 ms per
+sample), so each campaign costs about the start of a local cluster.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from pmlm_model.campaign import draw_samples, load_campaign
+from pmlm_model.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+BASE = (ROOT / "scenarios" / "paper_exp_sine_constrained.toml").read_text()
+CAMPAIGN = BASE[: BASE.index("[campaign]")]
+
+VARY = """
+[campaign]
+samples = 8
+seed = 7
+start = 5.5
+stop = 5.52
+initial_state = "reference"
+
+[campaign.vary]
+"plant.dm_amp" = { uniform = [-5.0, 5.0] }
+"plant.fs" = { percent = 20 }
+"disturbance.start_times" = { offset = [-0.5, 0.5] }
+"plant.y0" = { offset = [-5e-4, 5e-4] }
+"""
+
+
+def _write(tmp_path: Path, name: str, extra: str) -> Path:
+    p = tmp_path / f"{name}.toml"
+    p.write_text(CAMPAIGN + extra, encoding="utf-8")
+    return p
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(fmus) -> str:
+    return str(Path(next(iter(fmus.values()))).parent)
+
+
+@pytest.fixture(scope="module")
+def two_workers(tmp_path_factory, fmu_dir) -> tuple[Path, Path]:
+    tmp = tmp_path_factory.mktemp("campaign")
+    sc = _write(tmp, "small", VARY)
+    out = tmp / "w2"
+    assert main(["campaign", str(sc), "--workers", "2", "--out", str(out),
+                 "--fmu-dir", fmu_dir]) == 0
+    return sc, out
+
+
+def test_campaign_end_to_end(two_workers) -> None:
+    _, out = two_workers
+    for f in ("samples.csv", "campaign.json", "margin_hist.png", "maxe_scatter.png"):
+        assert (out / f).is_file(), f
+    rows = _rows(out / "samples.csv")
+    assert len(rows) == 8
+    for col in ("plant.dm_amp", "plant.fs", "disturbance.start_times[0]", "plant.y0", "passed",
+                "y_max", "y_min", "margin", "maxe", "rmse", "steps", "error"):
+        assert col in rows[0], col
+    assert all(r["passed"] == "True" and r["error"] == "" for r in rows)
+    assert all(int(r["steps"]) == 200 for r in rows)
+    s = json.loads((out / "campaign.json").read_text())
+    assert s["samples"] == 8 and s["violations"] == 0 and s["failed"] == 0
+    assert s["window"]["start"] == 5.5 and s["window"]["stop"] == 5.52
+    w = s["worst_margin"]
+    assert w["margin"] == min(float(r["margin"]) for r in rows)
+    assert float(rows[w["sample"]]["margin"]) == w["margin"]
+    assert set(s["quantiles"]["maxe"]) == {"q0", "q5", "q50", "q95", "q100"}
+    assert s["most_influential"] in s["rank_correlation_maxe"]
+    # the sampled values respect the declared bounds (nominal: fs = 8 N, y0 = y_ref(5.5 s))
+    y_ref = 0.095 * math.sin(5.5 / 4)
+    for r in rows:
+        assert -5.0 <= float(r["plant.dm_amp"]) <= 5.0
+        assert 6.4 <= float(r["plant.fs"]) <= 9.6
+        assert abs(float(r["plant.y0"]) - y_ref) <= 5e-4 + 1e-12
+        assert abs(float(r["disturbance.start_times[1]"]) - 9.0) <= 0.5
+
+
+def test_same_seed_same_results_whatever_the_workers(two_workers, tmp_path, fmu_dir) -> None:
+    sc, out2 = two_workers
+    out1 = tmp_path / "w1"
+    assert main(["campaign", str(sc), "--workers", "1", "--out", str(out1),
+                 "--fmu-dir", fmu_dir]) == 0
+    r1, r2 = _rows(out1 / "samples.csv"), _rows(out2 / "samples.csv")
+    for a, b in zip(r1, r2, strict=True):
+        a.pop("wall_s"), b.pop("wall_s")
+        assert a == b
+    # sample i does not depend on how many are drawn
+    scenario, spec = load_campaign(sc)
+    assert draw_samples(scenario, spec, 3, 7) == draw_samples(scenario, spec, 8, 7)[:3]
+    assert draw_samples(scenario, spec, 3, 8) != draw_samples(scenario, spec, 3, 7)
+
+
+def test_failed_sample_is_recorded(tmp_path, fmu_dir) -> None:
+    sc = _write(tmp_path, "failing", VARY.replace(
+        '"plant.fs"', '"plant.m" = { uniform = [-1.0, 1.4] }\n"plant.fs"'))
+    out = tmp_path / "out"
+    assert main(["campaign", str(sc), "--workers", "2", "--out", str(out),
+                 "--fmu-dir", fmu_dir, "--no-plots"]) == 1
+    rows = _rows(out / "samples.csv")
+    assert len(rows) == 8
+    bad = [r for r in rows if float(r["plant.m"]) <= 0]
+    assert bad, "the seed must draw at least one non-positive mass"
+    good = [r for r in rows if float(r["plant.m"]) > 0.5]  # m(t) >= m - 0.28 kg stays > 0
+    assert good, "the seed must draw masses that run"
+    for r in bad:
+        assert r["completed"] == "False" and r["passed"] == "False"
+        assert "parameter m = " in r["error"] and "expected a value > 0" in r["error"]
+    for r in good:
+        assert r["completed"] == "True" and r["error"] == ""
+    s = json.loads((out / "campaign.json").read_text())
+    assert s["failed"] == len(bad)
+    assert {f["sample"] for f in s["failures"]} == {int(r["sample"]) for r in bad}
+
+
+def test_sweep_end_to_end(tmp_path, fmu_dir, capsys) -> None:
+    sc = _write(tmp_path, "sweep", VARY)
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(sc), "--param", "controller.gamma=0.3,3",
+                 "--param", "controller.Kp=60,120", "--stop", "0.05", "--settle", "0.02",
+                 "--workers", "2", "--out", str(out), "--fmu-dir", fmu_dir]) == 0
+    rows = _rows(out / "sweep.csv")
+    assert [(float(r["controller.gamma"]), float(r["controller.Kp"])) for r in rows] == [
+        (0.3, 60.0), (0.3, 120.0), (3.0, 60.0), (3.0, 120.0)]
+    assert all(math.isfinite(float(r["ultimate_e"])) for r in rows)
+    assert all(float(r["ultimate_e"]) <= float(r["maxe"]) for r in rows)
+    assert (out / "sweep.png").is_file()
+    s = json.loads((out / "sweep.json").read_text())
+    assert s["settle"] == 0.02 and len(s["points"]) == 4
+    assert "ult. e mm" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (VARY.replace('"plant.fs"', '"plant.nope"'), "plant.nope"),
+    (VARY.replace("{ percent = 20 }", "{ normal = [0, 1] }"), "uniform"),
+    (VARY.replace("stop = 5.52", "stop = 5.0"), "campaign.stop"),
+    ("", "[campaign]"),
+])
+def test_bad_campaign_table(tmp_path, capsys, extra, needle) -> None:
+    sc = _write(tmp_path, "bad", extra)
+    assert main(["campaign", str(sc), "--workers", "0"]) == 2
+    assert needle in capsys.readouterr().err
