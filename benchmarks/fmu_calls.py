@@ -10,12 +10,14 @@ microseconds per call (best of 5 repeats), using fmpy's list-based wrappers.
 from __future__ import annotations
 
 import argparse
+import math
 import time
 
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from pmlm_model.build import FMU_NAMES, ensure_fmus
+from pmlm_model.core import PlantParams, stable_substep
 
 # (input to set, output to get, communication step) per FMU
 CASES = {
@@ -83,7 +85,11 @@ def main(argv=None) -> int:
         r = measure(fmus[name], args.n)
         set_txt = "-" if r["setReal"] != r["setReal"] else f"{r['setReal']:.1f}"
         print(f"{name:<26}{r['doStep']:>12.1f}{set_txt:>12}{r['getReal']:>12.1f}")
-    print("PMLMPlant doStep includes ceil(h/h_int) = 10 RK4 sub-steps (h_int = 1e-5 s).")
+    h_int = next(v.start for v in read_model_description(str(fmus["PMLMPlant"])).modelVariables
+                 if v.name == "h_int")
+    sub = min(float(h_int), stable_substep(PlantParams(), 0.0))
+    print(f"PMLMPlant doStep includes ceil(h/{sub:.3g} s) = {math.ceil(1e-4 / sub)} RK4 sub-steps "
+          f"(h_int = {h_int} s, capped at core.stable_substep).")
     return 0
 
 

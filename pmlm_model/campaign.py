@@ -494,12 +494,9 @@ def campaign_summary(sc: Scenario, spec: CampaignSpec, rows: list[dict[str, Any]
 
 
 def _pyplot():
-    import matplotlib
+    from .cosim.plots import _pyplot as pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return pyplot()
 
 
 def plot_campaign(rows: list[dict[str, Any]], summary: dict[str, Any], out: Path) -> list[Path]:
