@@ -68,7 +68,7 @@ class MonolithicResult:
 #: Units of the recorded series (same names as the FMU variables).
 UNITS = {
     "y": "m", "y_dot": "m/s", "y_ddot": "m/s2", "y_ref": "m", "y_ref_dot": "m/s",
-    "y_ref_ddot": "m/s2", "v": "V", "e": "m", "x": "1", "x_ref": "1", "rho": "1",
+    "y_ref_ddot": "m/s2", "v": "V", "e": "m", "x": "1", "x_ref": "1", "rho": "V",
     "h_stable": "s", "F_ext": "N", "F_fric": "N", "F_ripple": "N", "m_actual": "kg",
 }
 

@@ -70,6 +70,5 @@ STANDARD_LOOP: tuple[tuple[str, str, str, str], ...] = (
     (DISTURBANCE, "F_ext", PLANT, "F_ext"),
 )
 
-#: Units of the FMU outputs as the built modelDescriptions declare them (rho bounds
-#: |Phi| of eq (23), a voltage, so "V"; monolithic.UNITS says "1").
-UNITS: dict[str, str] = {**_MONO_UNITS, "rho": "V"}
+#: Units of the FMU outputs, as the built modelDescriptions declare them.
+UNITS: dict[str, str] = _MONO_UNITS
