@@ -312,7 +312,7 @@ def make_parser() -> argparse.ArgumentParser:
     _add_overrides(p)
     p.set_defaults(func=_lazy("crossrun", "cmd_interop"))
 
-    # -- Monte Carlo campaigns and sweeps on Dask (issue 7): pmlm_model/campaign.py (lazy) --
+    # -- Monte Carlo campaigns and sweeps on Dask (issue 7): pmlm_model/campaign/ (lazy) --
     def _campaign(name: str):
         def run(args: argparse.Namespace) -> int:
             from . import campaign

@@ -1,0 +1,247 @@
+"""The [campaign] table of a scenario: its schema, nominal values and the samples."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..cosim.catalog import CONTROLLER, DISTURBANCE, FMU_TYPES, PLANT, TRAJECTORY
+from ..cosim.scenario import ALGORITHMS, Scenario, ScenarioError, load_scenario
+
+DISTRIBUTIONS = ("uniform", "percent", "offset")
+
+
+INITIAL_STATES = ("scenario", "reference")
+
+
+@dataclass(frozen=True)
+class Vary:
+    """One uncertain parameter: ``INSTANCE.PARAMETER`` and its distribution."""
+
+    key: str
+    kind: str  #: "uniform" | "percent" | "offset"
+    lo: float
+    hi: float
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    """The validated ``[campaign]`` table."""
+
+    vary: tuple[Vary, ...]
+    samples: int | None = None
+    seed: int | None = None
+    start: float | None = None
+    stop: float | None = None
+    step: float | None = None
+    algorithm: str | None = None
+    initial_state: str = "scenario"
+    settle: float | None = None
+
+
+def _num(src: str, key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(src, key, "a finite number", value)
+    return float(value)
+
+
+def _int(src: str, key: str, value: Any, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ScenarioError(src, key, f"an integer >= {minimum}", value)
+    return value
+
+
+def parse_campaign(table: Any, sc: Scenario, src: str) -> CampaignSpec:
+    """Validate a ``[campaign]`` table against the scenario (ScenarioError)."""
+    if not isinstance(table, dict):
+        raise ScenarioError(src, "campaign", "a table", table)
+    allowed = ("samples", "seed", "start", "stop", "step", "algorithm", "initial_state",
+               "settle", "vary")
+    for k in table:
+        if k not in allowed:
+            raise ScenarioError(src, f"campaign.{k}", f"one of the keys {', '.join(allowed)}")
+    opts: dict[str, Any] = {}
+    for k in ("start", "stop", "step", "settle"):
+        if k in table:
+            opts[k] = _num(src, f"campaign.{k}", table[k])
+    if "step" in opts and not opts["step"] > 0:
+        raise ScenarioError(src, "campaign.step", "a number > 0", opts["step"])
+    if "samples" in table:
+        opts["samples"] = _int(src, "campaign.samples", table["samples"], 1)
+    if "seed" in table:
+        opts["seed"] = _int(src, "campaign.seed", table["seed"], 0)
+    if "algorithm" in table:
+        if table["algorithm"] not in ALGORITHMS:
+            raise ScenarioError(src, "campaign.algorithm", f"one of {', '.join(ALGORITHMS)}",
+                                table["algorithm"])
+        opts["algorithm"] = table["algorithm"]
+    if "initial_state" in table:
+        if table["initial_state"] not in INITIAL_STATES:
+            raise ScenarioError(src, "campaign.initial_state",
+                                f"one of {', '.join(INITIAL_STATES)}", table["initial_state"])
+        if sc.instance_of(TRAJECTORY) is None or sc.instance_of(PLANT) is None:
+            raise ScenarioError(src, "campaign.initial_state", "one plant and one trajectory")
+        opts["initial_state"] = table["initial_state"]
+    raw = table.get("vary", {})
+    if not isinstance(raw, dict) or not raw:
+        raise ScenarioError(src, "campaign.vary", 'a table "INSTANCE.PARAMETER" = {uniform = '
+                            "[lo, hi]} | {percent = p} | {offset = [lo, hi]}", raw)
+    vary = []
+    for key, dist in raw.items():
+        where = f"campaign.vary.{key}"
+        inst, dot, pname = key.partition(".")
+        if not dot or inst not in sc.fmus:
+            raise ScenarioError(src, where, f"INSTANCE.PARAMETER, INSTANCE one of "
+                                f"{', '.join(sc.fmus)}", key)
+        ptype = FMU_TYPES[sc.fmus[inst].type].parameters.get(pname)
+        if ptype not in (float, str):
+            raise ScenarioError(src, where, f"a real parameter of {sc.fmus[inst].type}", pname)
+        if not (isinstance(dist, dict) and len(dist) == 1 and next(iter(dist)) in DISTRIBUTIONS):
+            raise ScenarioError(src, where, "one of {uniform = [lo, hi]}, {percent = p}, "
+                                "{offset = [lo, hi]}", dist)
+        kind, arg = next(iter(dist.items()))
+        if kind == "percent":
+            p = _num(src, f"{where}.percent", arg)
+            if p < 0:
+                raise ScenarioError(src, f"{where}.percent", "a number >= 0", p)
+            lo, hi = -p / 100.0, p / 100.0
+        else:
+            if not (isinstance(arg, list) and len(arg) == 2):
+                raise ScenarioError(src, f"{where}.{kind}", "[lo, hi]", arg)
+            lo, hi = (_num(src, f"{where}.{kind}", a) for a in arg)
+            if not lo <= hi:
+                raise ScenarioError(src, f"{where}.{kind}", "lo <= hi", arg)
+        vary.append(Vary(key, kind, lo, hi))
+    return CampaignSpec(tuple(vary), **opts)
+
+
+def load_campaign(path: str | Path) -> tuple[Scenario, CampaignSpec]:
+    """The scenario of ``path`` and its validated ``[campaign]`` table."""
+    from ..cosim.scenario import tomllib
+
+    sc = load_scenario(path)
+    data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    if "campaign" not in data:
+        raise ScenarioError(str(path), "campaign", "a [campaign] table (pmlm campaign)")
+    return sc, parse_campaign(data["campaign"], sc, str(path))
+
+
+def _defaults(type_name: str) -> dict[str, Any]:
+    from ..core import ControllerParams, PlantParams, PulseTrain, Reference
+
+    cls = {PLANT: PlantParams, CONTROLLER: ControllerParams, TRAJECTORY: Reference,
+           DISTURBANCE: PulseTrain}[type_name]
+    obj = cls()
+    out = {f.name: getattr(obj, f.name) for f in fields(cls) if f.init}
+    if type_name == PLANT:
+        out.update(y0=0.0, y_dot0=0.0)
+    return out
+
+
+def nominal(sc: Scenario, key: str) -> float | tuple[float, ...]:
+    """The scenario's value of ``INSTANCE.PARAMETER`` (else the FMU default)."""
+    from ..core.disturbance import parse_times
+
+    inst, _, pname = key.partition(".")
+    f = sc.fmus[inst]
+    value = f.parameters.get(pname, _defaults(f.type).get(pname))
+    if isinstance(value, str):
+        return parse_times(value)
+    if isinstance(value, tuple):
+        return tuple(float(v) for v in value)
+    return float(value)
+
+
+def campaign_scenario(sc: Scenario, spec: CampaignSpec) -> Scenario:
+    """The scenario every sample starts from: the campaign's window and initial state.
+
+    The ``max_dy`` check (against the monolithic reference) is dropped: a campaign
+    checks the bounds; it does not solve a reference per sample.
+    """
+    ex = sc.experiment
+    changes = {k: getattr(spec, k) for k in ("start", "stop", "step", "algorithm")
+               if getattr(spec, k) is not None}
+    ex = replace(ex, **changes)
+    if not ex.stop > ex.start:
+        raise ScenarioError(sc.source, "campaign.stop", f"a stop time > start = {ex.start}",
+                            ex.stop)
+    sc = replace(sc, experiment=ex, checks=replace(sc.checks, max_dy=None))
+    if spec.initial_state == "reference":
+        from ..core import Reference
+
+        traj, plant = sc.instance_of(TRAJECTORY), sc.instance_of(PLANT)
+        ref = Reference(**sc.fmus[traj].parameters)
+        y, yd, _ = ref.evaluate(ex.start)
+        sc = sc.with_overrides([f"{plant}.y0={y!r}", f"{plant}.y_dot0={yd!r}"])
+    return sc
+
+
+def draw_samples(sc: Scenario, spec: CampaignSpec, n: int, seed: int) -> list[dict[str, Any]]:
+    """``n`` samples (key -> float, or tuple of floats for pulse times), drawn up front."""
+    rng = np.random.default_rng(seed)
+    base = {v.key: nominal(sc, v.key) for v in spec.vary}
+    out = []
+    for _ in range(n):
+        sample: dict[str, Any] = {}
+        for v in spec.vary:
+            nom = base[v.key]
+            size = len(nom) if isinstance(nom, tuple) else 1
+            u = rng.uniform(v.lo, v.hi, size=size)
+            if v.kind == "uniform":
+                vals = u
+            elif v.kind == "percent":
+                vals = np.asarray(nom, dtype=float) * (1.0 + u)
+            else:
+                vals = np.asarray(nom, dtype=float) + u
+            sample[v.key] = tuple(float(x) for x in vals) if isinstance(nom, tuple) \
+                else float(vals[0])
+        out.append(sample)
+    return out
+
+
+def to_sets(sample: dict[str, Any]) -> list[str]:
+    """A sample as ``Scenario.with_overrides`` set items."""
+    out = []
+    for k, v in sample.items():
+        if isinstance(v, tuple):
+            out.append(f'{k}="{", ".join(repr(float(t)) for t in v)}"')
+        else:
+            out.append(f"{k}={float(v)!r}")
+    return out
+
+
+def deviations(sample: dict[str, Any], sc: Scenario, spec: CampaignSpec) -> dict[str, float]:
+    """``abs_dev:KEY`` = |value - nominal| of the ``offset`` parameters (table columns).
+
+    An initial error or a pulse shift acts through its size, not its sign: a rank
+    correlation with the signed value would miss it.
+    """
+    out: dict[str, float] = {}
+    for v in spec.vary:
+        if v.kind != "offset":
+            continue
+        nom = nominal(sc, v.key)
+        dev = flatten({v.key: tuple(abs(a - b) for a, b in zip(sample[v.key], nom))
+                       if isinstance(nom, tuple) else abs(sample[v.key] - nom)})
+        out.update({f"abs_dev:{k}": x for k, x in dev.items()})
+    return out
+
+
+def flatten(sample: dict[str, Any]) -> dict[str, float]:
+    """Table columns of a sample: pulse times become ``key[i]``."""
+    out: dict[str, float] = {}
+    for k, v in sample.items():
+        if isinstance(v, tuple):
+            out.update({f"{k}[{i}]": t for i, t in enumerate(v)})
+        else:
+            out[k] = v
+    return out
+
+
+def _settle_time(sc: Scenario, settle: float | None) -> float:
+    ex = sc.experiment
+    return settle if settle is not None else ex.start + 0.5 * (ex.stop - ex.start)
