@@ -68,7 +68,8 @@ def largest_stable_step(
                 lo = mid
             else:
                 hi = mid
-    h_peak = control(cp, amplitude, 0.0, amplitude, 0.0, -amplitude * OMEGA**2).h_stable
+    y_pk, yd_pk, ydd_pk = loop.reference.evaluate(T_PEAK)  # the controller on the peak
+    h_peak = control(cp, y_pk, yd_pk, y_pk, yd_pk, ydd_pk).h_stable
     return StepLimit(gap, lo, h_peak, runs + 1)
 
 
