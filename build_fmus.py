@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Build the PMLM FMUs: ``python build_fmus.py [NAMES...] [--dest DIR] [--docs [FILE]]``.
 
-A thin wrapper of :func:`pmlm_model.build.build_fmus`; ``--docs`` also
+A thin wrapper of :func:`pmlm_model.fmus.builder.build_fmus`; ``--docs`` also
 regenerates the variable tables in docs/fmus.md from the built FMUs.
 """
 
@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from pmlm_model import build
+from pmlm_model.fmus import builder as build
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -3,7 +3,7 @@
 
     python benchmarks/fmu_calls.py [--n 2000] [--dest DIR]
 
-Builds the FMUs if needed (pmlm_model.build.ensure_fmus) and prints a table of
+Builds the FMUs if needed (pmlm_model.fmus.builder.ensure_fmus) and prints a table of
 microseconds per call (best of 5 repeats), using fmpy's list-based wrappers.
 """
 
@@ -16,8 +16,8 @@ import time
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from pmlm_model.build import FMU_NAMES, ensure_fmus
 from pmlm_model.core import PlantParams, stable_substep
+from pmlm_model.fmus.builder import FMU_NAMES, ensure_fmus
 
 # (input to set, output to get, communication step) per FMU
 CASES = {

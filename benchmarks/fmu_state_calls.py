@@ -3,7 +3,7 @@
 
     python benchmarks/fmu_state_calls.py [--n 1000] [DIR ...]
 
-For each FMU folder given (default: the current build, pmlm_model.build.ensure_fmus;
+For each FMU folder given (default: the current build, pmlm_model.fmus.builder.ensure_fmus;
 folders given are used as they are, never rebuilt) and each FMU, in microseconds of
 process CPU time per call (best of 5 repeats, folders interleaved so that they are
 measured side by side on a shared machine):
@@ -105,7 +105,7 @@ def main(argv=None) -> int:
     if args.dirs:
         folders = {Path(d).name: {n: Path(d) / f"{n}.fmu" for n in NAMES} for d in args.dirs}
     else:
-        from pmlm_model.build import ensure_fmus
+        from pmlm_model.fmus.builder import ensure_fmus
 
         folders = {"current": ensure_fmus()}
     benches = {(f, n): Bench(p[n]) for f, p in folders.items() for n in NAMES}

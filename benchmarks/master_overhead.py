@@ -62,9 +62,9 @@ def main() -> None:
 
     from fmpy import simulate_fmu
 
-    from pmlm_model.build import ensure_fmus
     from pmlm_model.cosim.master import run_scenario
     from pmlm_model.cosim.scenario import load_scenario
+    from pmlm_model.fmus.builder import ensure_fmus
 
     fmus = ensure_fmus()
     sc = load_scenario(ROOT / "scenarios" / "paper_exp_sine_constrained.toml")

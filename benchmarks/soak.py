@@ -4,9 +4,9 @@
     python benchmarks/soak.py [--n 300] [--jobs 2] [--binary native|pythonfmu]
     python benchmarks/soak.py --valgrind [--binary native|pythonfmu]
 
-Builds the four FMUs (``pmlm_model.build.build_fmus``) into a temporary folder with
+Builds the four FMUs (``pmlm_model.fmus.builder.build_fmus``) into a temporary folder with
 the chosen linux64 wrapper in them (``native``: the patched one shipped in
-pmlm_model/native/; ``pythonfmu``: the installed pythonfmu's prebuilt one), plus the
+pmlm_model/fmus/native/; ``pythonfmu``: the installed pythonfmu's prebuilt one), plus the
 quickstart container FMU (``pmlm_model.interop.container``), then:
 
 - soak: runs N short processes, round-robin over the kinds below, and counts the
@@ -51,16 +51,17 @@ INVALID = ("InvalidRead", "InvalidWrite", "InvalidFree", "MismatchedFree")
 
 
 def wrapper_binary(which: str) -> Path:
-    """The linux64 wrapper: ``native`` (pmlm_model/native) or ``pythonfmu`` (prebuilt)."""
+    """The linux64 wrapper: ``native`` (pmlm_model/fmus/native) or ``pythonfmu`` (prebuilt)."""
     if which == "native":
         from pythonfmu import __version__
 
-        from pmlm_model.native import wrapper_binaries
+        from pmlm_model.fmus.native import wrapper_binaries
 
         found = [f for f, plat, _ in wrapper_binaries(__version__) if plat == "linux64"]
         if not found:
-            raise RuntimeError(f"pmlm_model/native has no linux64 wrapper for pythonfmu "
-                               f"{__version__}: rebuild it (pmlm_model/native/build_wrapper.py)")
+            raise RuntimeError(f"pmlm_model/fmus/native has no linux64 wrapper for pythonfmu "
+                               f"{__version__}: rebuild it "
+                               f"(python -m pmlm_model.fmus.native.build_wrapper)")
         return found[0]
     import pythonfmu
 
@@ -96,8 +97,8 @@ def check_wrapper(paths: dict[str, Path], binary: Path) -> None:
 
 def prepare(work: Path, which: str) -> dict[str, Path]:
     """Build the four FMUs with the chosen wrapper and the quickstart container into work/."""
-    from pmlm_model.build import build_fmus
     from pmlm_model.cosim.scenario import load_scenario
+    from pmlm_model.fmus.builder import build_fmus
     from pmlm_model.interop.container import build_container
 
     built = work / "built"

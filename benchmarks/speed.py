@@ -110,7 +110,7 @@ def main() -> None:
     ap.add_argument("--skip-campaign", action="store_true")
     args = ap.parse_args()
 
-    from pmlm_model.build import ensure_fmus
+    from pmlm_model.fmus.builder import ensure_fmus
 
     fmus = ensure_fmus()
     print(f"medians of {args.repeat} runs")

@@ -6,7 +6,7 @@ Run: python benchmarks/stability_study.py    (about two minutes)
 
 import time
 
-from pmlm_model.stability import study_markdown
+from pmlm_model.analysis.stability import study_markdown
 
 if __name__ == "__main__":
     t0 = time.perf_counter()

@@ -1,7 +1,7 @@
 """Shared plumbing of the PMLM FMU slaves: variables from the interface table, errors, state.
 
 This file is bundled into every FMU under a private, content-stamped module
-name (see ``pmlm_model/build.py``); the ``from pythonfmu...``,
+name (see ``pmlm_model/fmus/builder.py``); the ``from pythonfmu...``,
 ``from pmlm_model import core`` and ``from pmlm_model.interfaces...`` imports
 below are rewritten to the stamped copies at build time, and ``BUILD_STAMP`` is
 set to the build's hash, so an FMU never uses whatever ``pmlm_model`` or
@@ -14,7 +14,7 @@ The FMI 2.0 boundary, within what pythonfmu 0.7.0 allows (see docs/fmus.md,
 "Errors"): its wrapper maps ``do_step`` returning False to fmi2Discard and a
 Python exception in any callback to fmi2Fatal, after which it has released the
 Python instance; the patched wrapper these FMUs carry on linux64
-(pmlm_model/native) returns fmi2Error instead and keeps the instance usable.
+(pmlm_model/fmus/native) returns fmi2Error instead and keeps the instance usable.
 Every other call returns fmi2OK. So no callback here ever raises, except
 deserialising bytes that are not an FMU state at all (fmi2Error on linux64,
 fmi2Fatal with pythonfmu's own win64 binary). Every fault is logged with
@@ -49,7 +49,7 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 from pmlm_model import core
 from pmlm_model.interfaces.var import BOOLEAN, INPUT, INTEGER, OUTPUT, REAL, STRING, Var
 
-#: The build's content hash (set by pmlm_model.build when it bundles this file).
+#: The build's content hash (set by pmlm_model.fmus.builder when it bundles this file).
 BUILD_STAMP = "unbundled"
 #: Version of the FMU-state layout below.
 STATE_FORMAT = 1

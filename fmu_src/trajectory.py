@@ -1,4 +1,4 @@
-"""Trajectory FMU: the reference of pmlm_model.interfaces.trajectory via ``core.Reference``.
+"""Trajectory FMU: the reference of pmlm_model.interfaces.trajectory via ``core.Trajectory``.
 
 Behaviour only. Outputs are the reference at the FMU's current time (the start
 time after initialisation, then each communication point).
@@ -13,7 +13,7 @@ from fmu_support import Fmi2Slave
 from pmlm_model import core
 from pmlm_model.interfaces import trajectory as interface
 
-_FIELDS = tuple(f.name for f in fields(core.Reference) if f.init)
+_FIELDS = tuple(f.name for f in fields(core.Trajectory) if f.init)
 
 
 class Trajectory(Fmi2Slave):
@@ -21,8 +21,8 @@ class Trajectory(Fmi2Slave):
 
     INTERFACE = interface
 
-    def _parameters(self) -> core.Reference:
-        return core.Reference(**{k: self._val[k] for k in _FIELDS})
+    def _parameters(self) -> core.Trajectory:
+        return core.Trajectory(**{k: self._val[k] for k in _FIELDS})
 
     def _initialize(self):
         self._params()

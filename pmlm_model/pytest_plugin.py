@@ -121,7 +121,7 @@ class ScenarioFile(pytest.File):
             try:
                 fmus = None
                 if fmu_dir:
-                    from .build import ensure_fmus
+                    from .fmus.builder import ensure_fmus
 
                     fmus = ensure_fmus(fmu_dir)
                 self._outcome = ("ok", run_checked(self.scenario, fmus, progress=False))

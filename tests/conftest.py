@@ -11,7 +11,7 @@ def fmus(tmp_path_factory) -> dict:
 
     Names: PMLMPlant, RobustBoundedController, Trajectory, Disturbance.
     """
-    from pmlm_model.build import FMU_NAMES, build_fmus
+    from pmlm_model.fmus.builder import FMU_NAMES, build_fmus
 
     dest = tmp_path_factory.mktemp("fmus")
     return dict(zip(FMU_NAMES, build_fmus(dest=dest)))

@@ -9,7 +9,7 @@ _TREES: dict[str, tuple[Path, list[Path]]] = {}
 
 def exported_tree(tmp_path_factory, fmus: dict) -> tuple[Path, list[Path]]:
     """(root, model directories) of ``export_crosscheck`` run on the session's FMUs."""
-    from pmlm_model.crosscheck import export_crosscheck
+    from pmlm_model.verification.crosscheck import export_crosscheck
 
     key = str(fmus["PMLMPlant"])
     if key not in _TREES:

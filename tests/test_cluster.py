@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pytest
 
-from pmlm_model.fmu_cache import cache_root
+from pmlm_model.fmus.cache import cache_root
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent

@@ -12,8 +12,8 @@ from pmlm_model.core import (
     ParameterError,
     PlantParams,
     PulseTrain,
-    Reference,
-    ReferenceKind,
+    Trajectory,
+    TrajectoryKind,
     acceleration,
     control,
     friction_force,
@@ -208,9 +208,9 @@ def test_parameters_are_immutable():
         cp.Kp = 1.0  # type: ignore[misc]
 
 
-@pytest.mark.parametrize("kind", list(ReferenceKind))
+@pytest.mark.parametrize("kind", list(TrajectoryKind))
 def test_reference_derivatives_match_finite_differences(kind):
-    ref = Reference(kind, amplitude=0.1, omega=0.25, offset=0.01, t0=0.5, rise_time=0.2)
+    ref = Trajectory(kind, amplitude=0.1, omega=0.25, offset=0.01, t0=0.5, rise_time=0.2)
     h = 1e-5
     for t in (0.55, 0.6, 0.65, 3.0):
         y, yd, ydd = ref.evaluate(t)
@@ -221,7 +221,7 @@ def test_reference_derivatives_match_finite_differences(kind):
 
 
 def test_smooth_step_is_c2_at_both_ends():
-    ref = Reference(ReferenceKind.SMOOTH_STEP, amplitude=0.1, t0=1.0, rise_time=0.5)
+    ref = Trajectory(TrajectoryKind.SMOOTH_STEP, amplitude=0.1, t0=1.0, rise_time=0.5)
     for t in (1.0, 1.5):
         _, yd, ydd = ref.evaluate(t)
         assert abs(yd) < 1e-12 and abs(ydd) < 1e-12
@@ -231,16 +231,16 @@ def test_smooth_step_is_c2_at_both_ends():
 
 def test_paper_sine_references():
     for a in (0.1, 0.095):
-        ref = Reference(ReferenceKind.SINE, a, 0.25)
+        ref = Trajectory(TrajectoryKind.SINE, a, 0.25)
         assert ref.evaluate(2 * math.pi)[0] == pytest.approx(a)  # peak at t = 2 pi
         assert ref.extremes() == (-a, a)
 
 
 def test_bad_reference_parameters():
     with pytest.raises(ParameterError, match="kind"):
-        Reference(kind=7)  # type: ignore[arg-type]
+        Trajectory(kind=7)  # type: ignore[arg-type]
     with pytest.raises(ParameterError, match="rise_time"):
-        Reference(ReferenceKind.SMOOTH_STEP, rise_time=0.0)
+        Trajectory(TrajectoryKind.SMOOTH_STEP, rise_time=0.0)
 
 
 def test_pulse_train():

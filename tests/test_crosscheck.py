@@ -16,7 +16,7 @@ from fmpy.util import read_ref_opt_file
 import pmlm_model
 from pmlm_model import core
 from pmlm_model.cosim.scenario import load_scenario, resolve_scenario
-from pmlm_model.crosscheck import CrossCheckError, container_case, model_dir
+from pmlm_model.verification.crosscheck import CrossCheckError, container_case, model_dir
 
 MODELS = ["PMLMPlant", "RobustBoundedController", "Trajectory", "Disturbance",
           "quickstart_closed_loop"]

@@ -155,7 +155,7 @@ def test_controller_warns_once_per_crossing(fmus):
     {"kind": 0, "amplitude": 0.1, "offset": -0.02, "t0": 0.03},
 ])
 def test_trajectory_equals_core(fmus, params):
-    ref = core.Reference(**params)
+    ref = core.Trajectory(**params)
     s = Slave(fmus["Trajectory"], params=params, start_time=0.0).init()
     try:
         t_fmu = 0.0  # the FMU's time: the last communication point + step
@@ -171,7 +171,7 @@ def test_trajectory_equals_core(fmus, params):
 def test_trajectory_honours_start_time(fmus):
     s = Slave(fmus["Trajectory"], start_time=2.0).init()
     try:
-        assert s.get("y_ref") == core.Reference().evaluate(2.0)[0]
+        assert s.get("y_ref") == core.Trajectory().evaluate(2.0)[0]
     finally:
         s.close()
 

@@ -10,7 +10,8 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from pmlm_model import build, interfaces
+from pmlm_model import interfaces
+from pmlm_model.fmus import builder as build
 
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "fmus.md"
 
@@ -203,7 +204,7 @@ def test_model_description_is_the_interface_table(fmus, name):
 
 
 def test_catalog_and_reference_units_derive_from_the_tables():
-    from pmlm_model import monolithic
+    from pmlm_model.analysis import monolithic
     from pmlm_model.cosim import catalog
 
     for name, ft in catalog.FMU_TYPES.items():

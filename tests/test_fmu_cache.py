@@ -18,7 +18,8 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from pmlm_model import build, fmu_docs
+from pmlm_model.fmus import builder as build
+from pmlm_model.fmus import docs as fmu_docs
 from pmlm_model.interfaces import INTERFACES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,7 +66,7 @@ def test_corrupt_and_stale_cached_fmus_are_rebuilt(fmus, cache, capsys) -> None:
 
 def test_two_processes_building_the_cache_at_once(fmus, cache) -> None:
     env = {**os.environ, "PMLM_CACHE_DIR": str(cache)}
-    code = "from pmlm_model.build import build_fmus; build_fmus()"
+    code = "from pmlm_model.fmus.builder import build_fmus; build_fmus()"
     procs = [subprocess.Popen([sys.executable, "-c", code], env=env, cwd=ROOT,
                               stderr=subprocess.PIPE, text=True) for _ in range(2)]
     for p in procs:

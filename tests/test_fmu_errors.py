@@ -1,7 +1,7 @@
 """Bad inputs and parameters: a clean logged message, an error status, no NaN, no crash.
 
 pythonfmu 0.7.0 cannot return fmi2Error from a Python setter or getter (only the
-patched wrapper of pmlm_model/native turns an exception into fmi2Error; pythonfmu's
+patched wrapper of pmlm_model/fmus/native turns an exception into fmi2Error; pythonfmu's
 own gives fmi2Fatal and releases the instance). So the FMUs never raise: the message
 is logged with status fmi2Error, the bad value is refused, and doStep returns
 fmi2Discard until it is corrected.

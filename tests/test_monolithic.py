@@ -5,10 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pmlm_model.core import ControllerParams, MassError, PlantParams, Reference, ReferenceKind
+from pmlm_model.analysis.monolithic import ClosedLoop, simulate
+from pmlm_model.core import ControllerParams, MassError, PlantParams, Trajectory, TrajectoryKind
 from pmlm_model.cosim.reference import closed_loop
 from pmlm_model.cosim.scenario import load_scenario
-from pmlm_model.monolithic import ClosedLoop, simulate
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
@@ -69,7 +69,7 @@ def test_metrics_are_eq_46_47(runs):
 
 
 def test_tolerance_refinement_converges():
-    loop = ClosedLoop(reference=Reference(ReferenceKind.SMOOTH_STEP, 0.09, rise_time=0.2))
+    loop = ClosedLoop(trajectory=Trajectory(TrajectoryKind.SMOOTH_STEP, 0.09, rise_time=0.2))
     a = simulate(loop, 0.5, rtol=1e-6, atol=1e-8)
     b = simulate(loop, 0.5, rtol=1e-10, atol=1e-12)
     assert np.max(np.abs(a["y"] - b["y"])) < 1e-6

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import pytest
 
-from pmlm_model import build
 from pmlm_model.cli import main
+from pmlm_model.fmus import builder as build
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO_NAMES = sorted(p.stem for p in (ROOT / "scenarios").glob("*.toml"))
@@ -221,7 +221,7 @@ def test_list_dir_must_exist(capsys) -> None:
 
 
 def test_cache_root_follows_xdg_and_override(monkeypatch, tmp_path) -> None:
-    from pmlm_model import fmu_cache
+    from pmlm_model.fmus import cache as fmu_cache
 
     monkeypatch.delenv("PMLM_CACHE_DIR", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))

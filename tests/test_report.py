@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from pmlm_model.report import EXPLAIN, PAIRS, render
+from pmlm_model.verification.report import EXPLAIN, PAIRS, render
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 

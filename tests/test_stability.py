@@ -2,9 +2,9 @@
 
 import pytest
 
+from pmlm_model.analysis.sampled import run_sampled
+from pmlm_model.analysis.stability import largest_stable_step, peak_window_loop
 from pmlm_model.core import ControllerParams
-from pmlm_model.sampled import run_sampled
-from pmlm_model.stability import largest_stable_step, peak_window_loop
 
 
 def test_h_stable_is_a_safe_and_tight_estimate_of_the_bisected_limit():

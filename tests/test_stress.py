@@ -21,7 +21,7 @@ from pmlm_model.campaign.page import PAIRS, render
 from pmlm_model.campaign.spec import scenario_differences
 from pmlm_model.campaign.stats import lower_bound, proportion, upper_bound
 from pmlm_model.cli import main
-from pmlm_model.core import Reference
+from pmlm_model.core import Trajectory
 from pmlm_model.cosim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,7 +83,7 @@ def test_stress_pairs_differ_only_in_the_constraint(tag) -> None:
     assert a.experiment.algorithm == "implicit"
     # the reference's peak comes within the file's gap of y_max
     gap = 1e-3 if tag.endswith("_1mm") else 2e-4
-    peak = Reference(**a.fmus["trajectory"].parameters).extremes()[1]
+    peak = Trajectory(**a.fmus["trajectory"].parameters).extremes()[1]
     assert 0.101 - peak == pytest.approx(gap, abs=1e-12)
     # pushes toward the upper bound, beyond F_max = 1 N
     dist = a.fmus["disturbance"].parameters

@@ -1,4 +1,4 @@
-"""pmlm_model.verify: passes on the exported cross-check tree, fails on a changed FMU."""
+"""pmlm_model.verification.verify: passes on the cross-check tree, fails on a changed FMU."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from xml.etree import ElementTree as ET
 import pytest
 from crosscheck_util import exported_tree
 
-from pmlm_model.crosscheck import model_dir
-from pmlm_model.verify import VerifyError, render, verify
+from pmlm_model.verification.crosscheck import model_dir
+from pmlm_model.verification.verify import VerifyError, render, verify
 
 
 @pytest.fixture(scope="module")

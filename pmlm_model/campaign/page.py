@@ -1,6 +1,6 @@
 """``pmlm campaign-report``: the stress campaigns, run and written to docs/campaigns.md.
 
-Two steps, as for docs/reproduction.md (pmlm_model/report.py): ``collect`` runs
+Two steps, as for docs/reproduction.md (pmlm_model/verification/report.py): ``collect`` runs
 everything the page shows (one run of each stress scenario with the guarantee of
 eq 26-43 on its monolithic reference, each constrained/unconstrained pair on the
 same drawn samples, and the runs where an assumption of the paper is broken on
@@ -34,7 +34,7 @@ MAIN = page_text.MAIN
 SAMPLING = ("stress_sine_02mm_constrained", (1e-3, 1e-4, 1e-5))
 GAMMAS = ("stress_sine_02mm_constrained", (0.01, 0.1, 0.6954, 3.0))
 
-#: The guarantee's keys the page keeps (pmlm_model.guarantee.guarantee_for_run).
+#: The guarantee's keys the page keeps (pmlm_model.verification.guarantee.guarantee_for_run).
 _G_KEYS = ("x_range", "m_range", "zeta1", "zeta2", "zeta3", "R", "ratio", "d_min", "d_bar",
            "r", "d_r", "T", "d_bar_y", "d_r_y", "bounded")
 
@@ -63,7 +63,7 @@ def _row_of(sc: Any, res: Any) -> dict[str, Any]:
 
 
 def _guarantee(sc: Any, res: Any) -> dict[str, Any]:
-    from ..guarantee import guarantee_for_run
+    from ..verification.guarantee import guarantee_for_run
 
     d = guarantee_for_run(sc, res)
     return {"guarantee": {k: d["guarantee"][k] for k in _G_KEYS},
@@ -138,13 +138,13 @@ def collect(docs: Path, work: Path, samples: dict[str, int], workers: int = 2,
             log: Any = print) -> dict[str, Any]:
     """Run everything the page shows; figures go to docs/figures/. Returns the data."""
     from .. import __version__
-    from ..build import ensure_fmus
-    from ..core import ControllerParams, Reference
+    from ..core import ControllerParams, Trajectory
     from ..cosim.catalog import CONTROLLER, TRAJECTORY
     from ..cosim.master import run_scenario
     from ..cosim.reference import run_reference
     from ..cosim.results import versions
     from ..cosim.scenario import load_scenario, resolve_scenario
+    from ..fmus.builder import ensure_fmus
     from .spec import campaign_scenario, load_campaign, load_versus, versus_path
     from .versus import run_versus
 
@@ -161,7 +161,7 @@ def collect(docs: Path, work: Path, samples: dict[str, int], workers: int = 2,
     for name in names:
         sc = load_scenario(resolve_scenario(name))
         res = run_scenario(sc, fmus)
-        peak = Reference(**sc.fmus[sc.instance_of(TRAJECTORY)].parameters).extremes()[1]
+        peak = Trajectory(**sc.fmus[sc.instance_of(TRAJECTORY)].parameters).extremes()[1]
         runs.append({"scenario": name, **_row_of(sc, res),
                      "reference_gap": sc.checks.y_bounds[1] - peak})
         ref = run_reference(sc)

@@ -24,7 +24,7 @@ def replay(sc: Scenario, spec: CampaignSpec, seed: int, index: int, fmus: dict[s
     """Run sample ``index`` of ``sc`` (already windowed by ``campaign_scenario``);
     write its results into ``out``; (the campaign row, the RunResult)."""
     from ..cosim.master import run_scenario
-    from ..cosim.results import write_outputs
+    from ..cosim.outputs import write_outputs
 
     sample = draw_sample(sc, spec, seed, index)
     s = sc.with_overrides(to_sets(sample))

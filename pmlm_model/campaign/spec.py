@@ -189,9 +189,9 @@ def scenario_differences(a: Scenario, b: Scenario) -> list[dict[str, Any]]:
 
 
 def _defaults(type_name: str) -> dict[str, Any]:
-    from ..core import ControllerParams, PlantParams, PulseTrain, Reference
+    from ..core import ControllerParams, PlantParams, PulseTrain, Trajectory
 
-    cls = {PLANT: PlantParams, CONTROLLER: ControllerParams, TRAJECTORY: Reference,
+    cls = {PLANT: PlantParams, CONTROLLER: ControllerParams, TRAJECTORY: Trajectory,
            DISTURBANCE: PulseTrain}[type_name]
     obj = cls()
     out = {f.name: getattr(obj, f.name) for f in fields(cls) if f.init}
@@ -229,10 +229,10 @@ def campaign_scenario(sc: Scenario, spec: CampaignSpec) -> Scenario:
                             ex.stop)
     sc = replace(sc, experiment=ex, checks=replace(sc.checks, max_dy=None))
     if spec.initial_state == "reference":
-        from ..core import Reference
+        from ..core import Trajectory
 
         traj, plant = sc.instance_of(TRAJECTORY), sc.instance_of(PLANT)
-        ref = Reference(**sc.fmus[traj].parameters)
+        ref = Trajectory(**sc.fmus[traj].parameters)
         y, yd, _ = ref.evaluate(ex.start)
         sc = sc.with_overrides([f"{plant}.y0={y!r}", f"{plant}.y_dot0={yd!r}"])
     return sc

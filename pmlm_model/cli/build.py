@@ -9,7 +9,7 @@ from .common import EXIT_FAIL, EXIT_OK, bad_input, error, writable_dir
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from ..build import FMU_NAMES, BuildError, build_fmus
+    from ..fmus.builder import FMU_NAMES, BuildError, build_fmus
 
     try:
         unknown = [n for n in args.names if n not in FMU_NAMES]

@@ -23,7 +23,7 @@ def _overridden(sc, args: argparse.Namespace):
 
 
 def _fmus(args: argparse.Namespace) -> dict[str, Path]:
-    from ..build import ensure_fmus
+    from ..fmus.builder import ensure_fmus
 
     return fmu_paths(args) or ensure_fmus()
 

@@ -89,7 +89,7 @@ def fmu_paths(args: argparse.Namespace) -> dict[str, Path] | None:
     """The FMUs of ``--fmu-dir`` (built there if missing), or None for the default."""
     if not getattr(args, "fmu_dir", None):
         return None
-    from ..build import BuildError, ensure_fmus
+    from ..fmus.builder import BuildError, ensure_fmus
 
     try:
         Path(args.fmu_dir).mkdir(parents=True, exist_ok=True)

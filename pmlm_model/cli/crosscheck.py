@@ -9,7 +9,7 @@ from .common import EXIT_FAIL, EXIT_OK, add_fmu_dir, bad_input, fmu_paths
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from ..crosscheck import CrossCheckError, export_crosscheck
+    from ..verification.crosscheck import CrossCheckError, export_crosscheck
 
     try:
         dirs = export_crosscheck(args.dest, fmu_paths(args), args.scenario)
@@ -19,7 +19,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         print(d)
     if not args.verify:
         return EXIT_OK
-    from ..verify import render, verify
+    from ..verification.verify import render, verify
 
     report = verify(args.dest, junit=args.junit)
     print(render(report), end="")

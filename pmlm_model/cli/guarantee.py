@@ -23,7 +23,7 @@ from .common import (
 def _cmd_guarantee(args: argparse.Namespace) -> int:
     from ..cosim.master import run_scenario
     from ..cosim.reference import run_reference
-    from ..guarantee import guarantee_report
+    from ..verification.guarantee import guarantee_report
 
     try:
         sc = load_one(args)

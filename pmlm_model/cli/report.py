@@ -9,7 +9,7 @@ from .common import EXIT_OK
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from ..report import write_report
+    from ..verification.report import write_report
 
     md = write_report(Path(args.docs), Path(args.work),
                       compare_algorithms=not args.no_comparison, stability=not args.no_stability)
@@ -18,7 +18,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_stability(args: argparse.Namespace) -> int:
-    from ..stability import study_markdown
+    from ..analysis.stability import study_markdown
 
     print(study_markdown(), end="")
     return EXIT_OK

@@ -26,9 +26,10 @@ PAPER_SIM = ("paper_sim_step_unconstrained", "paper_sim_step_constrained",
 
 
 def _run(args: argparse.Namespace, plots: bool) -> int:
-    from ..build import ensure_fmus
-    from ..cosim.results import message_lines, verdict_line, write_outputs
+    from ..cosim.outputs import write_outputs
+    from ..cosim.results import message_lines, verdict_line
     from ..cosim.run import run_checked
+    from ..fmus.builder import ensure_fmus
 
     try:
         scenarios = load_all(args)
@@ -66,8 +67,9 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_reference(args: argparse.Namespace) -> int:
+    from ..cosim.outputs import write_outputs
     from ..cosim.reference import run_reference
-    from ..cosim.results import verdict_line, write_outputs
+    from ..cosim.results import verdict_line
 
     table = not args.scenarios
     if table:
@@ -103,8 +105,8 @@ def _cmd_reference(args: argparse.Namespace) -> int:
 def _cmd_compare(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from ..cosim.outputs import write_outputs
     from ..cosim.plots import plot_compare
-    from ..cosim.results import write_outputs
     from ..cosim.run import compare
 
     try:

@@ -8,7 +8,7 @@ from .common import EXIT_FAIL, EXIT_OK, bad_input
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
-    from ..verify import VerifyError, render, verify
+    from ..verification.verify import VerifyError, render, verify
 
     try:
         report = verify(args.path, ref=args.ref, inputs=args.inputs, opt=args.opt,

@@ -23,7 +23,7 @@ from .plant import (
     rk4_step,
     stable_substep,
 )
-from .reference import Reference, ReferenceKind
+from .trajectory import Trajectory, TrajectoryKind
 from .transform import (
     accel_to_x,
     accel_to_y,
@@ -44,8 +44,8 @@ __all__ = [
     "PlantParams",
     "PlantState",
     "PulseTrain",
-    "Reference",
-    "ReferenceKind",
+    "Trajectory",
+    "TrajectoryKind",
     "StepStats",
     "accel_to_x",
     "accel_to_y",

@@ -85,13 +85,13 @@ def run_scenario(
 ) -> RunResult:
     """Run a scenario through the FMUs and evaluate its checks (without the reference).
 
-    Builds the FMUs if needed (``pmlm_model.build.ensure_fmus``). An FMU failure
+    Builds the FMUs if needed (``pmlm_model.fmus.builder.ensure_fmus``). An FMU failure
     mid-run stops the run; the result keeps the series up to that point and the
     error (instance, call, time, logged text). Raises ScenarioError on a mismatch
     between the scenario and the built FMUs.
     """
     if fmu_paths is None:
-        from ..build import ensure_fmus
+        from ..fmus.builder import ensure_fmus
 
         fmu_paths = ensure_fmus()
     ex = sc.experiment

@@ -12,8 +12,8 @@ import time
 
 import numpy as np
 
+from ..analysis.monolithic import ClosedLoop, simulate
 from ..core import PMLMError, PulseTrain
-from ..monolithic import ClosedLoop, simulate
 from .catalog import CONTROLLER, DISTURBANCE, FMU_TYPES, PLANT, TRAJECTORY, UNITS
 from .errors import RunError
 from .results import RunResult, evaluate
@@ -35,7 +35,7 @@ def closed_loop(sc: Scenario) -> ClosedLoop:
         return ClosedLoop(
             plant=model_parameters(plant),
             controller=model_parameters(sc.fmus[names[CONTROLLER]]),
-            reference=model_parameters(sc.fmus[names[TRAJECTORY]]),
+            trajectory=model_parameters(sc.fmus[names[TRAJECTORY]]),
             disturbance=(model_parameters(sc.fmus[names[DISTURBANCE]])
                          if names[DISTURBANCE] is not None else PulseTrain()),
             y0=float(plant.parameters.get("y0", 0.0)),

@@ -294,10 +294,10 @@ def _param(src: str, key: str, type_name: str, pname: str, value: Any) -> Any:
 
 def model_parameters(inst: FmuInstance) -> Any:
     """The core's parameter object of an instance (PlantParams, ControllerParams,
-    Reference or PulseTrain); the plant FMU's numerics and initial state (h_int,
+    Trajectory or PulseTrain); the plant FMU's numerics and initial state (h_int,
     integrator, tolerance, y0, y_dot0) are not part of it. Raises the core's
     PMLMError for values the core rejects."""
-    from ..core import ControllerParams, PlantParams, PulseTrain, Reference
+    from ..core import ControllerParams, PlantParams, PulseTrain, Trajectory
     from ..core.disturbance import parse_times
 
     p = dict(inst.parameters)
@@ -307,7 +307,7 @@ def model_parameters(inst: FmuInstance) -> Any:
     if inst.type == CONTROLLER:
         return ControllerParams(**p)
     if inst.type == TRAJECTORY:
-        return Reference(**p)
+        return Trajectory(**p)
     if "start_times" in p:
         p["start_times"] = parse_times(p["start_times"])
     return PulseTrain(**p)

@@ -1,6 +1,6 @@
 """How a variable of an interface table is written in documents: the start value and
 bounds as modelDescription.xml writes them, and the model's equations (the interface
-module's docstring). Read by pmlm_model.build (docs/fmus.md) and pmlm_model.fmu_docs
+module's docstring). Read by pmlm_model.fmus.builder (docs/fmus.md) and pmlm_model.fmus.docs
 (each FMU's documentation/index.html)."""
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ current time (the start time after initialisation, then each communication point
 
 from __future__ import annotations
 
-from ..core import Reference
+from ..core import Trajectory
 from .var import INTEGER, OUTPUT, PARAMETER, REAL, Var
 
 MODEL_NAME = "Trajectory"
@@ -19,7 +19,7 @@ DESCRIPTION = "Reference trajectory (step, sine or C2 smooth step) for the PMLM 
 #: (start, stop, step) in s.
 DEFAULT_EXPERIMENT = (0.0, 10.0, 1e-3)
 
-_R = Reference()
+_R = Trajectory()
 
 VARIABLES: tuple[Var, ...] = (
     Var("y_ref", REAL, OUTPUT, None, "m", "Reference position at the current time"),

@@ -56,7 +56,7 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
     )
 
     if fmu_paths is None:
-        from ..build import ensure_fmus
+        from ..fmus.builder import ensure_fmus
 
         fmu_paths = ensure_fmus()
     dest = Path(dest) if dest is not None else Path(f"{sc.name}_closed_loop.fmu")
@@ -169,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     fmus = None
     if args.fmu_dir:
-        from ..build import ensure_fmus
+        from ..fmus.builder import ensure_fmus
 
         fmus = ensure_fmus(args.fmu_dir)
     path = build_container(load_scenario(resolve_scenario(args.scenario)), fmus, args.output)

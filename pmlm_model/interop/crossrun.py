@@ -186,7 +186,7 @@ def interop(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
     from .ssp import export_ssp
 
     if fmu_paths is None:
-        from ..build import ensure_fmus
+        from ..fmus.builder import ensure_fmus
 
         fmu_paths = ensure_fmus()
     _check_fixed(sc)

@@ -181,7 +181,7 @@ def export_ssp(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
     ``unconnected_inputs``: see ``build_ssp``.
     """
     if fmu_paths is None:
-        from ..build import ensure_fmus
+        from ..fmus.builder import ensure_fmus
 
         fmu_paths = ensure_fmus()
     dest = Path(dest) if dest is not None else Path(f"{sc.name}.ssp")

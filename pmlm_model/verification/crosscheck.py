@@ -17,7 +17,7 @@ scipy, with the FMU's default parameters (= the core's defaults):
   with the inputs held over the step, as a co-simulation FMU sees them. So the
   artefact checks the FMU's RK4 sub-stepping as well as its wiring.
 - RobustBoundedController: ``core.control`` (eq 25) on the held inputs.
-- Trajectory, Disturbance: ``core.Reference`` / ``core.PulseTrain``.
+- Trajectory, Disturbance: ``core.Trajectory`` / ``core.PulseTrain``.
 - The container: the monolithic continuous-time closed loop (``monolithic.simulate``,
   Radau rtol 1e-10). The container couples its components by a zero-order hold at
   the scenario's step, so its outputs differ from the continuous loop by the
@@ -44,8 +44,8 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 
-from . import __version__, core
-from .cosim.scenario import Scenario, load_scenario, resolve_scenario
+from .. import __version__, core
+from ..cosim.scenario import Scenario, load_scenario, resolve_scenario
 
 __all__ = [
     "CONTAINER_VARIABLES",
@@ -229,11 +229,11 @@ def trajectory_case(fmu: Path) -> Case:
     """Trajectory: the default sine 0.1 sin(t/4) (eq 45) and its derivatives."""
     opt = RefOptions(0.0, 10.0, 1e-2)
     t = opt.grid()
-    ref_traj = core.Reference()
+    ref_traj = core.Trajectory()
     rows = [ref_traj.evaluate(float(ti)) for ti in t]
     ref = {name: np.array([r[i] for r in rows])
            for i, name in enumerate(("y_ref", "y_ref_dot", "y_ref_ddot"))}
-    readme = ("No inputs. Reference: `pmlm_model.core.Reference` with the FMU's default "
+    readme = ("No inputs. Reference: `pmlm_model.core.Trajectory` with the FMU's default "
               "parameters (the sine 0.1 sin(t/4) of eq (45)) at each grid point.\n")
     return Case("Trajectory", fmu, opt, None, ref, readme)
 
@@ -272,10 +272,10 @@ def coupling_error(sc: Scenario, t: np.ndarray, continuous: dict[str, np.ndarray
     """
     from fmpy.cross_check import validate_signal
 
-    from .cosim.reference import closed_loop
+    from ..cosim.reference import closed_loop
 
     loop = closed_loop(sc)
-    p, cp, traj, dist = loop.plant, loop.controller, loop.reference, loop.disturbance
+    p, cp, traj, dist = loop.plant, loop.controller, loop.trajectory, loop.disturbance
     h = sc.experiment.step
     per_out = int(round((t[1] - t[0]) / h))
     rec: dict[str, list[float]] = {k: [] for k in CONTAINER_VARIABLES}
@@ -325,9 +325,9 @@ def coupling_error(sc: Scenario, t: np.ndarray, continuous: dict[str, np.ndarray
 
 def container_case(fmu: Path, sc: Scenario) -> Case:
     """The container FMU of ``sc``: the monolithic continuous closed loop as reference."""
-    from . import monolithic
-    from .cosim.catalog import FMU_TYPES
-    from .cosim.reference import closed_loop
+    from ..analysis import monolithic
+    from ..cosim.catalog import FMU_TYPES
+    from ..cosim.reference import closed_loop
 
     ex = sc.experiment
     step = ex.step
@@ -363,7 +363,7 @@ def container_case(fmu: Path, sc: Scenario) -> Case:
         "components and then transfers the connections in order, so the plant integrates "
         "with the controller's voltage held (Gauss-Seidel, zero-order hold). A doStep of "
         f"{step:g} s runs {int(round(step / ex.step))} internal steps.\n\n"
-        "Reference: the monolithic continuous-time closed loop (`pmlm_model.monolithic`, "
+        "Reference: the monolithic continuous-time closed loop (`pmlm_model.analysis.monolithic`, "
         f"scipy Radau rtol {RTOL:g}, atol {ATOL:g}), which has no hold. The container "
         "differs from it by the coupling error. The band fmpy's validate_result applies is "
         "10 % of each reference signal's range (plus 1 % of the run in time). The export "
@@ -449,8 +449,8 @@ def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
     closed loop of the container FMU (a name, a path or a Scenario; it must be stable
     at its fixed step, else CrossCheckError). Returns the model directories.
     """
-    from .build import ensure_fmus
-    from .interop.container import build_container
+    from ..fmus.builder import ensure_fmus
+    from ..interop.container import build_container
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(
         resolve_scenario(scenario))

@@ -3,7 +3,7 @@
 ``wrapper_binaries(pythonfmu_version)`` lists the shipped binaries that may replace
 pythonfmu's prebuilt ones in an FMU: those recorded in ``wrapper.json`` for that
 pythonfmu version whose file is present and has the recorded SHA-256. Each entry
-is ``(file, platform folder, suffix)``, as ``pmlm_model.build`` lists pythonfmu's.
+is ``(file, platform folder, suffix)``, as ``pmlm_model.fmus.builder`` lists pythonfmu's.
 Only linux64 is built here; win64 keeps pythonfmu's DLL.
 """
 

@@ -1,4 +1,4 @@
-"""Reference trajectories y_d(t) with first and second derivatives (Sec. V, eq 44-45)."""
+"""Trajectories y_d(t) with first and second derivatives (Sec. V, eq 44-45)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from enum import IntEnum
 from .errors import ParameterError
 
 
-class ReferenceKind(IntEnum):
+class TrajectoryKind(IntEnum):
     """Trajectory kinds; the integer values are the Trajectory FMU's ``kind``."""
 
     STEP = 0
@@ -18,8 +18,8 @@ class ReferenceKind(IntEnum):
 
 
 @dataclass(frozen=True)
-class Reference:
-    """A reference trajectory.
+class Trajectory:
+    """A trajectory y_d(t): the position the controller is asked to track.
 
     - STEP: offset, then offset + amplitude from t0 on (paper eq 44: 0.1 m).
     - SINE: offset + amplitude sin(omega (t - t0)) from t0 on (eq 45: 0.1 sin(t/4)).
@@ -28,7 +28,7 @@ class Reference:
       zero at both ends).
     """
 
-    kind: ReferenceKind = ReferenceKind.SINE
+    kind: TrajectoryKind = TrajectoryKind.SINE
     amplitude: float = 0.1
     omega: float = 0.25
     offset: float = 0.0
@@ -37,7 +37,7 @@ class Reference:
 
     def __post_init__(self) -> None:
         try:
-            kind = ReferenceKind(int(self.kind))
+            kind = TrajectoryKind(int(self.kind))
         except ValueError:
             expected = "0 (step), 1 (sine) or 2 (smooth step)"
             raise ParameterError("kind", self.kind, expected) from None
@@ -46,7 +46,7 @@ class Reference:
             value = getattr(self, name)
             if not math.isfinite(value):
                 raise ParameterError(name, value, "a finite number")
-        if kind is ReferenceKind.SMOOTH_STEP and not self.rise_time > 0.0:
+        if kind is TrajectoryKind.SMOOTH_STEP and not self.rise_time > 0.0:
             raise ParameterError("rise_time", self.rise_time, "a value > 0 for a smooth step")
 
     def evaluate(self, t: float) -> tuple[float, float, float]:
@@ -55,9 +55,9 @@ class Reference:
         if tau < 0.0:
             return self.offset, 0.0, 0.0
         a = self.amplitude
-        if self.kind is ReferenceKind.STEP:
+        if self.kind is TrajectoryKind.STEP:
             return self.offset + a, 0.0, 0.0
-        if self.kind is ReferenceKind.SINE:
+        if self.kind is TrajectoryKind.SINE:
             w = self.omega
             s, c = math.sin(w * tau), math.cos(w * tau)
             return self.offset + a * s, a * w * c, -a * w * w * s
@@ -73,13 +73,13 @@ class Reference:
 
     def breakpoints(self) -> tuple[float, ...]:
         """Times where the trajectory or a derivative jumps (for ODE solvers)."""
-        if self.kind is ReferenceKind.SMOOTH_STEP:
+        if self.kind is TrajectoryKind.SMOOTH_STEP:
             return (self.t0, self.t0 + self.rise_time)
         return (self.t0,)
 
     def extremes(self) -> tuple[float, float]:
         """Lowest and highest value the trajectory takes."""
         lo, hi = sorted((self.offset, self.offset + self.amplitude))
-        if self.kind is ReferenceKind.SINE:
+        if self.kind is TrajectoryKind.SINE:
             lo, hi = self.offset - abs(self.amplitude), self.offset + abs(self.amplitude)
         return lo, hi

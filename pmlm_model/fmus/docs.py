@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import html
 
-from .interfaces import INTERFACES
-from .interfaces.text import bound_text, equations, start_text
+from ..interfaces import INTERFACES
+from ..interfaces.text import bound_text, equations, start_text
 
 __all__ = ["TESTED_PYTHONS", "documentation", "external_dependencies", "index_html"]
 

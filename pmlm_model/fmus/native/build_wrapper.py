@@ -7,7 +7,7 @@ two patches in ``patches/`` fix them (each patch file says how). This script
 rebuilds the shipped binary from the upstream source at the pinned commit plus
 those patches, and records what it did in ``wrapper.json``.
 
-    python -m pmlm_model.native.build_wrapper --source PYTHONFMU_REPO [--check]
+    python -m pmlm_model.fmus.native.build_wrapper --source PYTHONFMU_REPO [--check]
 
 ``--source`` is a clone of NTNU-IHB/PythonFMU (bare or not; the pinned commit is
 read with ``git archive``) or a directory holding ``pythonfmu-export/src`` at that

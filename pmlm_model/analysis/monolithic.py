@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .core import (
+from ..core import (
     ControllerParams,
     PlantParams,
     PulseTrain,
-    Reference,
+    Trajectory,
     accel_to_x,
     acceleration,
     control,
@@ -35,7 +35,7 @@ from .core import (
     vel_to_x,
     vel_to_y,
 )
-from .interfaces import output_units
+from ..interfaces import output_units
 from .metrics import Metrics, compute_metrics
 
 
@@ -45,7 +45,7 @@ class ClosedLoop:
 
     plant: PlantParams = field(default_factory=PlantParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
-    reference: Reference = field(default_factory=Reference)
+    trajectory: Trajectory = field(default_factory=Trajectory)
     disturbance: PulseTrain = field(default_factory=PulseTrain)
     y0: float = 0.0
     y_dot0: float = 0.0
@@ -71,7 +71,7 @@ UNITS = output_units()
 
 
 def _rhs(loop: ClosedLoop):
-    p, cp, ref, dist = loop.plant, loop.controller, loop.reference, loop.disturbance
+    p, cp, ref, dist = loop.plant, loop.controller, loop.trajectory, loop.disturbance
     lo, hi = cp.y_min, cp.y_max
 
     def plant_y(t: float, y: float, yd: float) -> float:
@@ -123,7 +123,7 @@ def simulate(
     else:
         z = np.array([loop.y0, loop.y_dot0])
     cuts = sorted(
-        {b for b in (*loop.reference.breakpoints(), *loop.disturbance.breakpoints())
+        {b for b in (*loop.trajectory.breakpoints(), *loop.disturbance.breakpoints())
          if t_start < b < t_stop}
     )
     edges = [t_start, *cuts, t_stop]
@@ -167,7 +167,7 @@ def _record(
              "rho", "h_stable", "F_ext", "F_fric", "F_ripple", "m_actual")
     out = {k: np.empty(t.size) for k in names}
     for i, (ti, yi, ydi) in enumerate(zip(t.tolist(), y.tolist(), yd.tolist())):
-        r = loop.reference.evaluate(ti)
+        r = loop.trajectory.evaluate(ti)
         u = control(cp, yi, ydi, *r)
         f = loop.disturbance.force(ti)
         row = (acceleration(p, ti, yi, ydi, u.v, f), *r, u.v, u.e, u.x, u.x_ref,

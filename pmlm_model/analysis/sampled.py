@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .core import PlantState, PMLMError, control, integrate
+from ..core import PlantState, PMLMError, control, integrate
 from .monolithic import ClosedLoop
 
 
@@ -47,7 +47,7 @@ def run_sampled(
     for k in range(n):
         t = t_start + k * h
         try:
-            u = control(cp, s.y, s.y_dot, *loop.reference.evaluate(t))
+            u = control(cp, s.y, s.y_dot, *loop.trajectory.evaluate(t))
             if not abs(u.v) < v_limit:
                 return SampledRun(False, t, y_peak, abs(u.v), h_min, maxe, f"|v| = {u.v:.3g} V")
             s = integrate(p, PlantState(t, s.y, s.y_dot), u.v, loop.disturbance.force(t), h, h_int)

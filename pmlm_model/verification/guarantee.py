@@ -21,14 +21,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .core import ControllerParams, PlantParams, friction_force, ripple_force, to_x, vel_to_x
-from .core.controller import damping as core_damping
-from .core.controller import inertia as core_inertia
+from ..core import ControllerParams, PlantParams, friction_force, ripple_force, to_x, vel_to_x
+from ..core.controller import damping as core_damping
+from ..core.controller import inertia as core_inertia
 
 if TYPE_CHECKING:
-    from .cosim.results import RunResult
-    from .cosim.scenario import Scenario
-    from .monolithic import ClosedLoop
+    from ..analysis.monolithic import ClosedLoop
+    from ..cosim.results import RunResult
+    from ..cosim.scenario import Scenario
 
 #: d_bar = ULTIMATE_FACTOR * d_ (eq 42 asks d_bar > d_; T of eq 43 -> inf as d_bar -> d_).
 ULTIMATE_FACTOR = 1.1
@@ -318,7 +318,7 @@ def invariant_region(
 # --- a run against the guarantee ----------------------------------------------------------
 
 def _columns(sc: Scenario) -> dict[str, str | None]:
-    from .cosim.catalog import CONTROLLER, DISTURBANCE, PLANT, TRAJECTORY
+    from ..cosim.catalog import CONTROLLER, DISTURBANCE, PLANT, TRAJECTORY
 
     names = {k: sc.instance_of(t) for k, t in (("plant", PLANT), ("ctrl", CONTROLLER),
                                                 ("traj", TRAJECTORY), ("dist", DISTURBANCE))}
@@ -326,7 +326,7 @@ def _columns(sc: Scenario) -> dict[str, str | None]:
 
 
 def _loop(sc: Scenario) -> ClosedLoop:
-    from .cosim.reference import closed_loop
+    from ..cosim.reference import closed_loop
 
     return closed_loop(sc)
 
@@ -384,7 +384,7 @@ def _initial_norm(sc: Scenario, loop: ClosedLoop) -> float:
     """|delta(t0)| from the scenario's initial state and reference (eq 24)."""
     cp = loop.controller
     t0 = sc.experiment.start
-    yr, yrd, _ = loop.reference.evaluate(t0)
+    yr, yrd, _ = loop.trajectory.evaluate(t0)
     if not cp.constrained:
         return math.hypot(loop.y0 - yr, loop.y_dot0 - yrd)
     lo, hi = cp.y_min, cp.y_max

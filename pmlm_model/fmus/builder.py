@@ -44,14 +44,8 @@ from collections.abc import Iterable
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from .interfaces import (
-    BASE_UNITS,
-    INTERFACES,
-    OUTPUT,
-    PARAMETER,
-    UNIT_DEFINITIONS,
-)
-from .interfaces.text import bound_text, equations, real_text, start_text
+from ..interfaces import BASE_UNITS, INTERFACES, OUTPUT, PARAMETER, UNIT_DEFINITIONS
+from ..interfaces.text import bound_text, equations, real_text, start_text
 
 __all__ = [
     "FMU_NAMES",
@@ -79,7 +73,7 @@ if FMU_NAMES != tuple(INTERFACES):  # pragma: no cover - a packaging mistake
 #: Bump when the packaging itself changes in a way the hashed files do not show.
 BUILD_FORMAT = "pmlm-fmu-build 1"
 
-_PACKAGE_DIR = Path(__file__).resolve().parent
+_PACKAGE_DIR = Path(__file__).resolve().parents[1]  # pmlm_model/
 _REPO_ROOT = _PACKAGE_DIR.parent
 _CORE_DIR = _PACKAGE_DIR / "core"
 _INTERFACES_DIR = _PACKAGE_DIR / "interfaces"
@@ -94,7 +88,7 @@ _PYTHONFMU_RUNTIME = (
     "variables.py",
 )
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
-_DOC_BEGIN = "<!-- BEGIN GENERATED VARIABLE TABLES (pmlm_model.build.update_docs) -->"
+_DOC_BEGIN = "<!-- BEGIN GENERATED VARIABLE TABLES (pmlm_model.fmus.builder.update_docs) -->"
 _DOC_END = "<!-- END GENERATED VARIABLE TABLES -->"
 
 
@@ -108,7 +102,7 @@ class BuildError(RuntimeError):
 
 def _fmu_src_dir() -> Path:
     """fmu_src/: bundled in the package (a wheel) or next to it (a checkout)."""
-    from .bundled import fmu_src_dir
+    from ..bundled import fmu_src_dir
 
     src = fmu_src_dir()
     if src is None or not (src / _SUPPORT).is_file():
@@ -118,8 +112,8 @@ def _fmu_src_dir() -> Path:
 
 
 def default_dest() -> Path:
-    """The per-user cache folder of the current sources (pmlm_model.fmu_cache)."""
-    from .fmu_cache import cache_dir
+    """The per-user cache folder of the current sources (pmlm_model.fmus.cache)."""
+    from .cache import cache_dir
 
     return cache_dir(source_stamp())
 
@@ -132,9 +126,9 @@ def _pythonfmu_dir() -> Path:
 
 def _binaries() -> list[tuple[Path, str, str]]:
     """(file, platform folder, suffix) of the wrapper libraries: pythonfmu's prebuilt
-    ones, each replaced by the patched build of pmlm_model.native where there is one
+    ones, each replaced by the patched build of pmlm_model.fmus.native where there is one
     for this pythonfmu version (linux64: no use after free at process exit, Python
-    exceptions return fmi2Error; see pmlm_model/native/README.md)."""
+    exceptions return fmi2Error; see pmlm_model/fmus/native/README.md)."""
     from pythonfmu import __version__ as pythonfmu_version
 
     from .native import wrapper_binaries
@@ -160,8 +154,9 @@ def _input_files() -> list[tuple[str, Path]]:
     pfmu = _pythonfmu_dir()
     files += [(f"pythonfmu/{n}", pfmu / n) for n in _PYTHONFMU_RUNTIME]
     files += [(f"binaries/{plat}/{f.name}", f) for f, plat, _ in _binaries()]
-    files.append(("build.py", Path(__file__).resolve()))
-    files.append(("fmu_docs.py", _PACKAGE_DIR / "fmu_docs.py"))
+    here = Path(__file__).resolve().parent
+    files.append(("fmus/builder.py", here / "builder.py"))
+    files.append(("fmus/docs.py", here / "docs.py"))
     return files
 
 
@@ -238,7 +233,7 @@ def _resources(stamp: str, name: str) -> tuple[dict[str, bytes], str]:
 
     files[f"_pythonfmu_{stamp}/__init__.py"] = (
         f'"""Private copy of the pythonfmu {pythonfmu_version} runtime (bundled by '
-        'pmlm_model.build)."""\n'
+        'pmlm_model.fmus.builder)."""\n'
     ).encode()
     for n in _PYTHONFMU_RUNTIME:
         files[f"_pythonfmu_{stamp}/{n}"] = (pfmu / n).read_bytes()
@@ -295,7 +290,7 @@ def _complete_xml(root: ET.Element, table, name: str, guid: str) -> bytes:
 
     root.set("guid", guid)
     root.attrib.pop("generationDateAndTime", None)
-    root.set("generationTool", f"PythonFMU {pythonfmu_version} + pmlm_model.build")
+    root.set("generationTool", f"PythonFMU {pythonfmu_version} + pmlm_model.fmus.builder")
     cosim = root.find("CoSimulation")
     cosim.set("modelIdentifier", name)
     cosim.set("canGetAndSetFMUstate", "true")
@@ -381,7 +376,7 @@ def _build_one(name: str, digest: str, dest: Path) -> Path:
     root, table = _slave_xml(resources, module, name, stamp)
     files = {f"resources/{k}": v for k, v in resources.items()}
     files["modelDescription.xml"] = _complete_xml(root, table, name, _guid(digest, name))
-    from .fmu_docs import documentation
+    from .docs import documentation
 
     files.update(documentation(name, _guid(digest, name)))
     for f, plat, suffix in _binaries():
@@ -447,9 +442,9 @@ def ensure_fmus(dest: str | Path | None = None) -> dict[str, Path]:
     Up to date means a readable zip (every CRC checked) whose GUID equals the one
     derived from the current sources, so this costs one hash of the inputs and one
     pass over each FMU when nothing changed. An existing file that is corrupt or
-    stale is rebuilt with one line on stderr (pmlm_model.fmu_cache.problem).
+    stale is rebuilt with one line on stderr (pmlm_model.fmus.cache.problem).
     """
-    from .fmu_cache import cache_dir, problem
+    from .cache import cache_dir, problem
 
     digest = source_stamp()
     dest = Path(dest) if dest is not None else cache_dir(digest)

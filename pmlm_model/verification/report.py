@@ -73,8 +73,8 @@ EXPLAIN = {
 
 def _steady_windows(sc: Any) -> tuple[tuple[float, float], tuple[float, float] | None]:
     """(steady window, disturbed window): after 2 s up to the first push, and after it."""
-    from .core.disturbance import parse_times
-    from .cosim.catalog import DISTURBANCE
+    from ..core.disturbance import parse_times
+    from ..cosim.catalog import DISTURBANCE
 
     stop = sc.experiment.stop
     dist = sc.instance_of(DISTURBANCE)
@@ -94,10 +94,10 @@ def _window_maxe(t: np.ndarray, e: np.ndarray, w: tuple[float, float] | None) ->
 def run_case(name: str, fmus: dict[str, Path], work: Path, algorithm: str | None = None,
              reference: Any = None) -> tuple[dict[str, Any], Any, Any]:
     """Run one scenario (co-simulation + reference); (row of numbers, cosim, reference)."""
-    from .cosim.reference import run_reference
-    from .cosim.results import write_outputs
-    from .cosim.run import run_checked
-    from .cosim.scenario import load_scenario, resolve_scenario
+    from ..cosim.outputs import write_outputs
+    from ..cosim.reference import run_reference
+    from ..cosim.run import run_checked
+    from ..cosim.scenario import load_scenario, resolve_scenario
 
     sc = load_scenario(resolve_scenario(name))
     if algorithm is not None:
@@ -129,7 +129,7 @@ def run_case(name: str, fmus: dict[str, Path], work: Path, algorithm: str | None
 
 def _figure(pair: str, runs: dict[str, Any], path: Path) -> None:
     """Position (with bounds), tracking error and voltage of a pair, like Fig. 3-6, 9-14."""
-    from .cosim.plots import _pyplot
+    from ..cosim.plots import _pyplot
 
     plt = _pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(7.5, 7.5), sharex=True)
@@ -163,9 +163,9 @@ def _figure(pair: str, runs: dict[str, Any], path: Path) -> None:
 def collect(docs: Path, work: Path, compare_algorithms: bool = True,
             stability: bool = True, log: Any = print) -> dict[str, Any]:
     """Run everything the report shows; figures go to docs/figures/. Returns the data."""
-    from . import __version__
-    from .build import ensure_fmus
-    from .cosim.results import versions
+    from .. import __version__
+    from ..cosim.results import versions
+    from ..fmus.builder import ensure_fmus
 
     t0 = time.perf_counter()
     fmus = ensure_fmus()
@@ -192,7 +192,7 @@ def collect(docs: Path, work: Path, compare_algorithms: bool = True,
                 log(f"{name} [{alg}]: {row['steps']} steps, {row['wall_time_s']} s")
     study = None
     if stability:
-        from .stability import study_markdown
+        from ..analysis.stability import study_markdown
 
         study = study_markdown()
     return {
@@ -300,7 +300,7 @@ def render(data: dict[str, Any]) -> str:
             "",
             "Sine references 0.1-gap sin(t/4) whose peak comes within `gap` of y_max, run "
             "from 1 s before the first peak to 0.5 s after it in the fixed-step "
-            "zero-order-hold loop (`pmlm_model.sampled`, the same computation as a "
+            "zero-order-hold loop (`pmlm_model.analysis.sampled`, the same computation as a "
             "Gauss-Seidel co-simulation), the largest stable step found by bisection "
             "against the controller's estimate h_stable at the peak "
             "(`python benchmarks/stability_study.py` prints these tables):",

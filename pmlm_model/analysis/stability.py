@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .core import ControllerParams, Reference, ReferenceKind, control
+from ..core import ControllerParams, Trajectory, TrajectoryKind, control
 from .monolithic import ClosedLoop
 from .sampled import SampledRun, run_sampled
 
@@ -35,10 +35,10 @@ def peak_window_loop(
     amplitude: float, controller: ControllerParams, before: float = 1.0, after: float = 0.5
 ) -> tuple[ClosedLoop, float, float]:
     """(loop, t0, t1): started on the sine reference ``before`` s ahead of its first peak."""
-    ref = Reference(ReferenceKind.SINE, amplitude, OMEGA)
+    ref = Trajectory(TrajectoryKind.SINE, amplitude, OMEGA)
     t0 = T_PEAK - before
     y0, yd0, _ = ref.evaluate(t0)
-    return ClosedLoop(controller=controller, reference=ref, y0=y0, y_dot0=yd0), t0, T_PEAK + after
+    return ClosedLoop(controller=controller, trajectory=ref, y0=y0, y_dot0=yd0), t0, T_PEAK + after
 
 
 def survives(loop: ClosedLoop, t0: float, t1: float, h: float) -> bool:
@@ -69,7 +69,7 @@ def largest_stable_step(
                 lo = mid
             else:
                 hi = mid
-    y_pk, yd_pk, ydd_pk = loop.reference.evaluate(T_PEAK)  # the controller on the peak
+    y_pk, yd_pk, ydd_pk = loop.trajectory.evaluate(T_PEAK)  # the controller on the peak
     h_peak = control(cp, y_pk, yd_pk, y_pk, yd_pk, ydd_pk).h_stable
     return StepLimit(gap, lo, h_peak, runs + 1)
 

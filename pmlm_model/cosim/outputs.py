@@ -1,0 +1,116 @@
+"""The result folder of a run: timeseries.csv, summary.json, junit.xml and the plots."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from .plots import plot_run
+from .results import METRIC_KEYS, RunResult, json_number, versions
+
+
+def summary(result: RunResult) -> dict[str, Any]:
+    """The content of summary.json."""
+    sc = result.scenario
+    m = result.metrics.as_dict() if result.metrics else {}
+    return {
+        "scenario": sc.name,
+        "source": sc.source,
+        "kind": result.kind,
+        "description": sc.description,
+        "passed": result.passed,
+        "completed": result.completed,
+        "known_issue": sc.known_issue or None,
+        "paper_says": sc.paper_says or None,
+        "checks": [
+            {"name": c.name, "limit": json_number(c.limit), "value": json_number(c.value),
+             "passed": c.passed, "text": c.text}
+            for c in result.checks
+        ],
+        "metrics": {k: json_number(m.get(k)) for k in METRIC_KEYS},
+        "experiment": {
+            "start": sc.experiment.start, "stop": sc.experiment.stop,
+            "step": result.step, "algorithm": result.algorithm,
+            "t_end": result.t_end,
+        },
+        "steps": result.steps,
+        "samples": int(result.time.size),
+        "wall_time_s": result.wall_time_s,
+        "error": None if result.error is None else {
+            "instance": result.error.instance, "call": result.error.call,
+            "time": result.error.time, "status": result.error.status,
+            "message": result.error.message, "text": str(result.error),
+        },
+        "warnings": result.warnings,
+        **result.extra,
+        "versions": versions(),
+    }
+
+
+def write_csv(result: RunResult, path: Path) -> None:
+    """timeseries.csv: a header row ``name [unit]``, one row per recorded sample."""
+    names = list(result.columns)
+    header = ["time [s]"] + [f"{n} [{result.units.get(n, '1')}]" for n in names]
+    data = np.column_stack([result.time, *(result.columns[n] for n in names)]) \
+        if names else result.time[:, None]
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for row in data.tolist():
+            w.writerow([repr(x) for x in row])
+
+
+def read_csv(path: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, str]]:
+    """Read a timeseries.csv back: (time, columns, units)."""
+    with Path(path).open(encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    header, body = rows[0], np.array(rows[1:], dtype=float).reshape(len(rows) - 1, len(rows[0]))
+    names, units = [], {}
+    for h in header:
+        n, _, u = h.partition(" [")
+        names.append(n)
+        units[n] = u.rstrip("]")
+    cols = {n: body[:, i] for i, n in enumerate(names)}
+    return cols.pop("time"), cols, units
+
+
+def write_junit(result: RunResult, path: Path) -> None:
+    """junit.xml: one test suite per scenario, one test case per check."""
+    name = result.scenario.name
+    fails = sum(not c.passed for c in result.checks)
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>',
+             f'<testsuites tests="{len(result.checks)}" failures="{fails}">',
+             f'  <testsuite name={quoteattr(name)} tests="{len(result.checks)}" '
+             f'failures="{fails}" time="{result.wall_time_s:.3f}">']
+    for c in result.checks:
+        lines.append(f'    <testcase classname={quoteattr(f"{result.kind}.{name}")} '
+                     f'name={quoteattr(c.name)}>')
+        if not c.passed:
+            msg = c.text
+            if result.scenario.known_issue:
+                msg += f" (known issue: {result.scenario.known_issue})"
+            lines.append(f'      <failure message={quoteattr(msg)}/>')
+        lines.append("    </testcase>")
+    lines += ["  </testsuite>", "</testsuites>", ""]
+    path.write_text("\n".join(lines), encoding="utf-8")
+
+
+def write_outputs(result: RunResult, out: Path, plots: bool = True) -> dict[str, Path]:
+    """Write every output file into ``out``; returns name -> path."""
+    out.mkdir(parents=True, exist_ok=True)
+    files = {"timeseries": out / "timeseries.csv", "summary": out / "summary.json",
+             "junit": out / "junit.xml"}
+    write_csv(result, files["timeseries"])
+    write_junit(result, files["junit"])
+    if plots:
+        files.update(plot_run(result, out))
+    data = summary(result)
+    data["files"] = {k: p.name for k, p in files.items()}
+    files["summary"].write_text(json.dumps(data, indent=2, allow_nan=False) + "\n",
+                                encoding="utf-8")
+    return files

@@ -1,0 +1,7 @@
+"""Building the FMUs: the pythonfmu packaging of fmu_src/ with the core and the
+interface tables bundled (builder.py), their documentation/ folder (docs.py), the
+per-user cache keyed by the sources' digest (cache.py) and the patched pythonfmu
+wrapper binary (native/).
+
+Imports: ``core``, ``interfaces``, ``bundled``; never ``cosim`` or anything above it.
+"""
