@@ -4,7 +4,7 @@
 under a folder) and makes one test item per check of its ``[checks]`` table (run
 completed, bounds y_max / y_min, MAXE, RMSE, settling time, max |dy| against the
 monolithic reference). The scenario runs once per file, through
-``cosim.run.run_checked``, when its first item runs; a failing check fails its item
+``cosim.checked.run_checked``, when its first item runs; a failing check fails its item
 with the value, the limit and the time it refers to.
 
 Without ``--pmlm-scenarios`` the plugin does nothing. Without test paths on the command
@@ -90,7 +90,7 @@ def expected_checks(sc) -> list[str]:
     from .cosim.results import RunResult, evaluate
 
     ch = sc.checks
-    cols = {c: np.zeros(1) for c in (ch.signal, ch.reference, ch.voltage) if c}
+    cols = {c: np.zeros(1) for c in (ch.signal, ch.trajectory, ch.voltage) if c}
     probe = RunResult(scenario=sc, kind="cosimulation", time=np.zeros(1), columns=cols,
                       units={}, steps=0, wall_time_s=0.0, algorithm="", step=None,
                       t_end=sc.experiment.stop)
@@ -115,7 +115,7 @@ class ScenarioFile(pytest.File):
     def result(self):
         """The checked run (once per file); re-raises the run's exception for every item."""
         if self._outcome is None:
-            from .cosim.run import run_checked
+            from .cosim.checked import run_checked
 
             fmu_dir = self.config.getoption("pmlm_fmu_dir")
             try:
@@ -144,7 +144,7 @@ def _when(result, name: str) -> str:
     ch = result.scenario.checks
     t = result.time
     y = result.columns.get(ch.signal)
-    yr = result.columns.get(ch.reference)
+    yr = result.columns.get(ch.trajectory)
     if name == "completed":
         return f"t = {result.t_end:.6g} s"
     if name == "reference_dy":

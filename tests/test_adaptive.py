@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 
 from pmlm_model.cli import main
-from pmlm_model.cosim.adaptive import _gs_step
+from pmlm_model.cosim.coupling import free, gauss_seidel_step, restore, save, settle
+from pmlm_model.cosim.plan import Plan, compile_plan
 from pmlm_model.cosim.scenario import load_scenario
 from pmlm_model.cosim.system import System
 
@@ -92,27 +93,34 @@ def test_fixed_step_sine_diverges_and_names_the_h_stable_warning(tmp_path, fmu_d
 def test_rollback_is_exact(fmus) -> None:
     """Step h, roll back, step h/2 == a fresh run stepping h/2 directly, bit for bit."""
     sc = load_scenario(FIRST_PEAK)
+    systems = []
 
-    def fresh() -> System:
+    def fresh() -> Plan:
         system = System(sc, fmus)
+        systems.append(system)
         system.initialize(sc.experiment.start, sc.experiment.stop)
-        return system
+        plan = compile_plan(sc, system, variable_step=True, uses_h_stable=False)
+        settle(plan, sc.experiment.start)
+        return plan
+
+    def outputs(plan: Plan) -> list[list[float]]:
+        return [p.out_buf[:] for p in plan.order]
 
     t0, h = sc.experiment.start, 2e-3
-    a = fresh()
-    saved = a.get_state()
-    _gs_step(a.order, t0, h)
-    moved = [s.out_buf[:] for s in a.order]
-    a.set_state(saved)
-    a.free_state(saved)
-    _gs_step(a.order, t0, h / 2)
-    _gs_step(a.order, t0 + h / 2, h / 2)
-    b = fresh()
-    _gs_step(b.order, t0, h / 2)
-    _gs_step(b.order, t0 + h / 2, h / 2)
     try:
-        assert [s.out_buf[:] for s in a.order] == [s.out_buf[:] for s in b.order]
-        assert [s.out_buf[:] for s in a.order] != moved
+        a = fresh()
+        saved = save(a.order, t0)
+        gauss_seidel_step(a.order, t0, h, True)
+        moved = outputs(a)
+        restore(a.order, saved, t0)
+        free(a.order, saved)
+        gauss_seidel_step(a.order, t0, h / 2, True)
+        gauss_seidel_step(a.order, t0 + h / 2, h / 2, True)
+        b = fresh()
+        gauss_seidel_step(b.order, t0, h / 2, True)
+        gauss_seidel_step(b.order, t0 + h / 2, h / 2, True)
+        assert outputs(a) == outputs(b)
+        assert outputs(a) != moved
     finally:
-        a.close()
-        b.close()
+        for system in systems:
+            system.close()

@@ -206,7 +206,7 @@ def test_step_limit_stops_a_variable_step_run_with_its_results(tmp_path, fmu_dir
 
 def test_unexpected_errors_are_one_line_unless_debug(tmp_path, fmu_dir, capsys,
                                                      monkeypatch) -> None:
-    import pmlm_model.cosim.run as run_module
+    import pmlm_model.cosim.checked as run_module
 
     def broken(*args, **kwargs):
         raise RuntimeError("something inside broke")

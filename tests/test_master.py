@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from pmlm_model.cosim.master import run_scenario
+from pmlm_model.cosim.plan import gauss_seidel_order
 from pmlm_model.cosim.reference import run_reference
 from pmlm_model.cosim.scenario import load_scenario
 from pmlm_model.cosim.system import System
@@ -38,10 +39,10 @@ def test_coupling_error_is_first_order(fmus, reference, algorithm) -> None:
 
 
 def test_gauss_seidel_order_follows_the_connections(fmus) -> None:
-    system = System(load_scenario(CASE.parent.parent.parent / "scenarios" /
-                                  "paper_exp_sine_constrained.toml"), fmus)
+    sc = load_scenario(CASE.parent.parent.parent / "scenarios" / "paper_exp_sine_constrained.toml")
+    system = System(sc, fmus)
     try:
-        order = [s.name for s in system.order]
+        order = gauss_seidel_order(sc, system.slaves)
     finally:
         system.close()
     # the controller's v depends directly on y and y_ref: their sources come first

@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..cosim.algorithms import check_name
 from ..cosim.catalog import CONTROLLER, DISTURBANCE, FMU_TYPES, PLANT, TRAJECTORY
-from ..cosim.scenario import ALGORITHMS, Scenario, ScenarioError, load_scenario
+from ..cosim.scenario import Scenario, ScenarioError, load_scenario
+from ..cosim.validate import integer, number
 
 DISTRIBUTIONS = ("uniform", "percent", "offset")
 
@@ -44,18 +45,6 @@ class CampaignSpec:
     versus: str | None = None  #: another scenario run on the same samples
 
 
-def _num(src: str, key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ScenarioError(src, key, "a finite number", value)
-    return float(value)
-
-
-def _int(src: str, key: str, value: Any, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ScenarioError(src, key, f"an integer >= {minimum}", value)
-    return value
-
-
 def parse_campaign(table: Any, sc: Scenario, src: str) -> CampaignSpec:
     """Validate a ``[campaign]`` table against the scenario (ScenarioError)."""
     if not isinstance(table, dict):
@@ -68,18 +57,15 @@ def parse_campaign(table: Any, sc: Scenario, src: str) -> CampaignSpec:
     opts: dict[str, Any] = {}
     for k in ("start", "stop", "step", "settle"):
         if k in table:
-            opts[k] = _num(src, f"campaign.{k}", table[k])
+            opts[k] = number(src, f"campaign.{k}", table[k])
     if "step" in opts and not opts["step"] > 0:
         raise ScenarioError(src, "campaign.step", "a number > 0", opts["step"])
     if "samples" in table:
-        opts["samples"] = _int(src, "campaign.samples", table["samples"], 1)
+        opts["samples"] = integer(src, "campaign.samples", table["samples"], 1)
     if "seed" in table:
-        opts["seed"] = _int(src, "campaign.seed", table["seed"], 0)
+        opts["seed"] = integer(src, "campaign.seed", table["seed"], 0)
     if "algorithm" in table:
-        if table["algorithm"] not in ALGORITHMS:
-            raise ScenarioError(src, "campaign.algorithm", f"one of {', '.join(ALGORITHMS)}",
-                                table["algorithm"])
-        opts["algorithm"] = table["algorithm"]
+        opts["algorithm"] = check_name(src, "campaign.algorithm", table["algorithm"]).name
     if "initial_state" in table:
         if table["initial_state"] not in INITIAL_STATES:
             raise ScenarioError(src, "campaign.initial_state",
@@ -111,14 +97,14 @@ def parse_campaign(table: Any, sc: Scenario, src: str) -> CampaignSpec:
                                 "{offset = [lo, hi]}", dist)
         kind, arg = next(iter(dist.items()))
         if kind == "percent":
-            p = _num(src, f"{where}.percent", arg)
+            p = number(src, f"{where}.percent", arg)
             if p < 0:
                 raise ScenarioError(src, f"{where}.percent", "a number >= 0", p)
             lo, hi = -p / 100.0, p / 100.0
         else:
             if not (isinstance(arg, list) and len(arg) == 2):
                 raise ScenarioError(src, f"{where}.{kind}", "[lo, hi]", arg)
-            lo, hi = (_num(src, f"{where}.{kind}", a) for a in arg)
+            lo, hi = (number(src, f"{where}.{kind}", a) for a in arg)
             if not lo <= hi:
                 raise ScenarioError(src, f"{where}.{kind}", "lo <= hi", arg)
         vary.append(Vary(key, kind, lo, hi))

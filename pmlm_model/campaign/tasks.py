@@ -123,7 +123,7 @@ def result_row(s: Scenario, res: Any, settle: float | None = None) -> dict[str, 
         if s.checks.y_bounds is not None:
             lo, hi = s.checks.y_bounds
             row["margin"] = min(hi - m.y_max, m.y_min - lo)
-        y, yr = res.columns.get(s.checks.signal), res.columns.get(s.checks.reference)
+        y, yr = res.columns.get(s.checks.signal), res.columns.get(s.checks.trajectory)
         sel = res.time >= _settle_time(s, settle) - 1e-12
         if y is not None and yr is not None and np.any(sel) and res.completed:
             row["ultimate_e"] = float(np.max(np.abs(y[sel] - yr[sel])))

@@ -14,12 +14,13 @@ from .common import (
     bad_input,
     file_name,
     fmu_paths,
+    overridden,
     writable_dir,
 )
 
 
 def _overridden(sc, args: argparse.Namespace):
-    return sc.with_overrides(args.set, args.step, args.stop, args.algorithm, args.max_steps)
+    return overridden(sc, args)
 
 
 def _fmus(args: argparse.Namespace) -> dict[str, Path]:

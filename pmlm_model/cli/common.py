@@ -13,7 +13,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from ..cosim.algorithms import NAMES as ALGORITHM_NAMES
+from ..cosim.algorithms import ALGORITHM_NAMES, check_experiment, check_name
 from ..cosim.errors import ScenarioError
 from ..cosim.scenario import Scenario, load_scenario, resolve_scenario
 
@@ -36,10 +36,19 @@ def load_all(args: argparse.Namespace, overrides: bool = True) -> list[Scenario]
     for name in args.scenarios:
         sc = load_scenario(resolve_scenario(name))
         if overrides:
-            sc = sc.with_overrides(args.set, args.step, args.stop, args.algorithm,
-                                   args.max_steps)
+            sc = overridden(sc, args)
+        check_experiment(sc.experiment, sc.source)
         out.append(sc)
     return out
+
+
+def overridden(sc: Scenario, args: argparse.Namespace) -> Scenario:
+    """``sc`` with the command line's overrides (ScenarioError names the option)."""
+    if args.algorithm is not None:
+        check_name("command line", "--algorithm", args.algorithm)
+    sc = sc.with_overrides(args.set, args.step, args.stop, args.algorithm, args.max_steps)
+    check_experiment(sc.experiment, "command line")
+    return sc
 
 
 def load_one(args: argparse.Namespace, overrides: bool = True) -> Scenario:

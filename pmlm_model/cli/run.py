@@ -26,9 +26,9 @@ PAPER_SIM = ("paper_sim_step_unconstrained", "paper_sim_step_constrained",
 
 
 def _run(args: argparse.Namespace, plots: bool) -> int:
+    from ..cosim.checked import run_checked
     from ..cosim.outputs import write_outputs
     from ..cosim.results import message_lines, verdict_line
-    from ..cosim.run import run_checked
     from ..fmus.builder import ensure_fmus
 
     try:
@@ -105,9 +105,9 @@ def _cmd_reference(args: argparse.Namespace) -> int:
 def _cmd_compare(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from ..cosim.checked import compare
     from ..cosim.outputs import write_outputs
     from ..cosim.plots import plot_compare
-    from ..cosim.run import compare
 
     try:
         sc = load_one(args)

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from ..bundled import scenarios_dir
+from ..cosim.algorithms import check_experiment
 from ..cosim.errors import ScenarioError
 from ..cosim.scenario import available_scenarios, find_scenarios, load_scenario, resolve_scenario
 from .common import EXIT_OK, bad_input
@@ -33,6 +34,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
         where = f"  ({Path('scenarios') / f.name})" if mark and f.parent.resolve() == local else ""
         try:
             sc = load_scenario(f)
+            check_experiment(sc.experiment, sc.source)
             note = "  [known issue]" if sc.known_issue else ""
             first = sc.description.splitlines()[0] if sc.description else ""
             print(f"{f.stem:{width}s}  {first}{note}{where}")

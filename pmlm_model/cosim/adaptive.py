@@ -21,61 +21,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from .coupling import States, free, gauss_seidel_step, read_all, restore, save
 from .errors import FMUCallError, RunError
 from .interrupt import REQUESTED, stop_here
-
-if TYPE_CHECKING:
-    from .fmi import Slave
-    from .recorder import Recorder
-    from .scenario import Experiment
-    from .system import System
+from .plan import Plan, Port, Signal
+from .recorder import Recorder
 
 #: Step growth and shrink limits, and the safety factor on the error-based step.
 GROW, SHRINK, SAFETY = 2.0, 0.2, 0.9
 #: Fraction of the smallest ``h_stable`` output a step may take.
 STABLE_FRACTION = 0.8
-
-
-def _gs_step(order: list[Slave], t: float, h: float) -> None:
-    """One Gauss-Seidel macro step: per slave, inputs from the buffers, doStep, outputs."""
-    for s in order:
-        s.t = t
-        s.set_inputs()
-        s.check("fmi2DoStep", s._do(s.c, t, h, 1))
-        s.t = t + h
-        s.get_step_outputs()
-
-
-def _state_outputs(system: System) -> list[tuple[Any, int]]:
-    """(buffer, index) of connected outputs that depend on no input (the coupled states)."""
-    used = {(c.src, c.src_var) for c in system.sc.connections}
-    out = []
-    for s in system.slaves.values():
-        for u in s.md.outputs:
-            name = u.variable.name
-            if (s.name, name) in used and u.dependencies == [] and name in s.out_index:
-                out.append((s.out_buf, s.out_index[name]))
-    return out
-
-
-def _feedthrough_links(system: System) -> list[tuple[Any, int]]:
-    """(buffer, index) of connected outputs that depend on inputs (controller.v): the
-    coupling unknowns of the implicit algorithm."""
-    used = {(c.src, c.src_var) for c in system.sc.connections}
-    out = []
-    for s in system.slaves.values():
-        for u in s.md.outputs:
-            name = u.variable.name
-            if (s.name, name) in used and u.dependencies != [] and name in s.out_index:
-                out.append((s.out_buf, s.out_index[name]))
-    return out
-
-
-def _h_stable_outputs(system: System) -> list[tuple[Any, int]]:
-    return [(s.out_buf, s.out_index["h_stable"]) for s in system.slaves.values()
-            if "h_stable" in s.out_index]
 
 
 class AdaptiveStep:
@@ -90,28 +47,22 @@ class AdaptiveStep:
         self.stats: dict[str, Any] = {}
         self.iterations = 0
 
-    def __call__(
-        self,
-        system: System,
-        ex: Experiment,
-        rec: Recorder,
-        progress: Callable[[int], None] | None,
-        bound: tuple[Any, int] | None,
-    ) -> int:
-        self.system, self.order = system, system.order
-        self.links = _feedthrough_links(system) if self.implicit else []
-        states = _state_outputs(system)
-        stable = [] if self.implicit else _h_stable_outputs(system)
+    def __call__(self, plan: Plan, rec: Recorder,
+                 progress: Callable[[int], None] | None) -> int:
+        self.plan, self.order = plan, plan.order
+        ex = plan.experiment
+        states = plan.state_outputs
+        stable = plan.h_stable
         rtol, atol = ex.tolerance, ex.abs_tolerance
-        interval = ex.output_interval or 1e-3
+        interval = plan.grid.interval
         t, t_stop = ex.start, ex.stop
-        n_out = math.ceil((t_stop - t) / interval - 1e-9)
+        n_out = plan.grid.points
         k_out = 1
         h = min(ex.step, ex.max_step)
         accepted = rejected = discarded = 0
         h_lo, h_hi = math.inf, 0.0
         lo, hi = math.inf, -math.inf
-        bbuf, bi = bound if bound else (None, 0)
+        bbuf, bi = plan.bound if plan.bound else (None, 0)
         tick = max(1, ex.n_steps // 200)
         try:
             while k_out <= n_out:
@@ -131,12 +82,12 @@ class AdaptiveStep:
                 last = t + h >= t_out * (1.0 - 1e-12) - 1e-15
                 if last:
                     h = t_out - t
-                saved = system.get_state()
+                saved = save(self.order, t)
                 try:
                     err = self._trial(states, saved, t, h, rtol, atol)
                 except FMUCallError as exc:
-                    system.set_state(saved)
-                    system.free_state(saved)
+                    restore(self.order, saved, t)
+                    free(self.order, saved)
                     if exc.error.status != "discard" or h <= ex.min_step:
                         raise
                     rejected += 1
@@ -144,19 +95,19 @@ class AdaptiveStep:
                     h = max(ex.min_step, 0.25 * h)
                     continue
                 if err > 1.0 and h > ex.min_step:
-                    system.set_state(saved)
-                    system.free_state(saved)
+                    restore(self.order, saved, t)
+                    free(self.order, saved)
                     rejected += 1
                     h = max(ex.min_step, h * max(SHRINK, SAFETY / math.sqrt(err)))
                     continue
-                system.free_state(saved)
+                free(self.order, saved)
                 accepted += 1
                 h_lo, h_hi = min(h_lo, h), max(h_hi, h)
                 t = t_out if last else t + h
                 if bbuf is not None:
                     lo, hi = min(lo, bbuf[bi]), max(hi, bbuf[bi])
                 if last:
-                    system.refresh()
+                    read_all(plan, t)
                     rec.sample(t)
                     k_out += 1
                 h_new = h * min(GROW, SAFETY / math.sqrt(max(err, 1e-12)))
@@ -179,24 +130,22 @@ class AdaptiveStep:
                 progress(ex.n_steps)
         return accepted
 
-    def _trial(self, states: list[tuple[Any, int]], saved: dict[str, Any], t: float, h: float,
+    def _trial(self, states: list[Signal], saved: States, t: float, h: float,
                rtol: float, atol: float) -> float:
-        """Step h once and h/2 twice from ``saved``; leaves the h/2 result in place and
-        returns the error norm of the coupled states (<= 1 is within tolerance)."""
-        self._advance(t, h)
+        """Step h once and h/2 twice from ``saved`` (the state of t, restored if the
+        step is rejected: every trial doStep may be rolled back); leaves the h/2 result
+        in place and returns the error norm of the coupled states (<= 1 is within
+        tolerance)."""
+        gauss_seidel_step(self.order, t, h, True)
         big = [buf[i] for buf, i in states]
-        self.system.set_state(saved)
+        restore(self.order, saved, t)
         half = 0.5 * h
-        self._advance(t, half)
-        self._advance(t + half, half)
+        gauss_seidel_step(self.order, t, half, True)
+        gauss_seidel_step(self.order, t + half, half, True)
         return _error_norm(big, states, rtol, atol)
 
-    def _advance(self, t: float, h: float) -> None:
-        """One macro step of the coupling (explicit: one Gauss-Seidel step)."""
-        _gs_step(self.order, t, h)
 
-
-def _error_norm(ref: list[float], states: list[tuple[Any, int]], rtol: float,
+def _error_norm(ref: list[float], states: list[Signal], rtol: float,
                 atol: float) -> float:
     """max |a - b| / (atol + rtol max(|a|, |b|)) over the coupled states (inf for NaN)."""
     err = 0.0
@@ -208,19 +157,22 @@ def _error_norm(ref: list[float], states: list[tuple[Any, int]], rtol: float,
     return err
 
 
-def _partition(system: System, links: list[tuple[Any, int]]) -> tuple[list[Slave], list[Slave]]:
-    """(loop, sources) in Gauss-Seidel order: the instances the coupling unknowns reach
+def _partition(plan: Plan) -> tuple[list[Port], list[Port]]:
+    """(loop, sources) in Gauss-Seidel order: the ports the coupling unknowns reach
     through the connections (they are re-stepped in every iteration), and the rest
     (stepped once per trial step)."""
-    owners = {id(s.out_buf): s.name for s in system.slaves.values()}
-    start = {owners[id(buf)] for buf, _ in links}
+    links = {id(buf) for buf, _ in plan.feedthrough}
+    start = {p.name for p in plan.ports if id(p.out_buf) in links}
+    sources_of = {p.name: {q.name for q in plan.ports
+                           if any(src is q.out_buf for _, src, _ in p.links)}
+                  for p in plan.ports}
     reached: set[str] = set()
-    frontier = {c.dst for c in system.sc.connections if c.src in start}
+    frontier = {n for n, srcs in sources_of.items() if srcs & start}
     while frontier:
         reached |= frontier
-        frontier = {c.dst for c in system.sc.connections if c.src in reached} - reached
-    loop = [s for s in system.order if s.name in reached | start]
-    return loop, [s for s in system.order if s.name not in reached | start]
+        frontier = {n for n, srcs in sources_of.items() if srcs & reached} - reached
+    loop = [p for p in plan.order if p.name in reached | start]
+    return loop, [p for p in plan.order if p.name not in reached | start]
 
 
 class ImplicitStep(AdaptiveStep):
@@ -249,19 +201,19 @@ class ImplicitStep(AdaptiveStep):
     #: Secant iterations per step, and the relative residual that ends them.
     MAX_ITER, RTOL = 12, 1e-6
 
-    def __call__(self, system: System, ex: Experiment, rec: Recorder,
-                 progress: Callable[[int], None] | None, bound: tuple[Any, int] | None) -> int:
-        self.links = _feedthrough_links(system)
-        self.loop, self.sources = _partition(system, self.links)
+    def __call__(self, plan: Plan, rec: Recorder,
+                 progress: Callable[[int], None] | None) -> int:
+        self.links = plan.feedthrough
+        self.loop, self.sources = _partition(plan)
         self.slopes: list[float | None] = [None] * len(self.links)
-        return super().__call__(system, ex, rec, progress, bound)
+        return super().__call__(plan, rec, progress)
 
-    def _trial(self, states: list[tuple[Any, int]], saved: dict[str, Any], t: float, h: float,
+    def _trial(self, states: list[Signal], saved: States, t: float, h: float,
                rtol: float, atol: float) -> float:
         if not self.links:
-            _gs_step(self.order, t, h)
+            gauss_seidel_step(self.order, t, h, True)
             return 0.0
-        _gs_step(self.sources, t, h)
+        gauss_seidel_step(self.sources, t, h, True)
         u0 = [buf[i] for buf, i in self.links]
         r0 = self._residual(saved, u0, t, h, False)
         explicit = [buf[i] for buf, i in states]
@@ -278,23 +230,23 @@ class ImplicitStep(AdaptiveStep):
             u2 = [a - q / m for a, q, m in zip(u1, r1, self.slopes)]
             u0, r0 = u1, r1
             u1, r1 = self._damped(saved, u0, u2, t, h)
-        raise FMUCallError(_not_converged(self.order[-1], t, r1))
+        raise FMUCallError(_not_converged(self.order[-1].name, t, r1))
 
     def _converged(self, r: list[float], u: list[float]) -> bool:
         return all(abs(q) <= self.RTOL * (1.0 + abs(a)) for q, a in zip(r, u))
 
-    def _residual(self, saved: dict[str, Any], u: list[float], t: float, h: float,
-                  restore: bool) -> list[float]:
+    def _residual(self, saved: States, u: list[float], t: float, h: float,
+                  rewind: bool) -> list[float]:
         """u - G(u): hold u over the step of the loop instances, read the unknowns."""
-        if restore:  # the step below reads its inputs from the buffers: no refresh needed
-            self.system.set_state(saved, self.loop, refresh=False)
+        if rewind:  # the step below reads its inputs from the buffers: no read needed
+            restore(self.loop, saved, t, read=False)
         for (buf, i), val in zip(self.links, u):
             buf[i] = val
-        _gs_step(self.loop, t, h)
+        gauss_seidel_step(self.loop, t, h, True)
         self.iterations += 1
         return [a - buf[i] for a, (buf, i) in zip(u, self.links)]
 
-    def _damped(self, saved: dict[str, Any], u_prev: list[float], u_new: list[float],
+    def _damped(self, saved: States, u_prev: list[float], u_new: list[float],
                 t: float, h: float) -> tuple[list[float], list[float]]:
         """Evaluate at u_new; on a discarded step (a bound left) halve the update."""
         for _ in range(6):
@@ -307,8 +259,8 @@ class ImplicitStep(AdaptiveStep):
         return u_new, self._residual(saved, u_new, t, h, True)
 
 
-def _not_converged(slave: Slave, t: float, r: list[float]) -> RunError:
-    return RunError(slave.name, "implicit coupling", t, "discard",
+def _not_converged(instance: str, t: float, r: list[float]) -> RunError:
+    return RunError(instance, "implicit coupling", t, "discard",
                     f"the secant iteration did not converge (residual {max(map(abs, r)):.3g})")
 
 

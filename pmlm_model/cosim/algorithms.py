@@ -1,5 +1,10 @@
-"""The co-simulation algorithms, by name: the one registry the scenario schema, the
-CLI and the master read (docs/design.md, section "Co-simulation algorithms")."""
+"""The co-simulation algorithms, by name: the one registry the CLI, the campaigns and
+the master read (docs/design.md, section "Co-simulation algorithms").
+
+The scenario schema (scenario.py) holds the algorithm's name as data; what the name
+means is looked up here, where a run is planned (master.py) and where a scenario is
+checked before it runs (``check_experiment``).
+"""
 
 from __future__ import annotations
 
@@ -8,7 +13,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from .adaptive import AdaptiveStep, ImplicitStep
+from .errors import ScenarioError
 from .fixed_step import FixedStep
+from .scenario import Experiment
 
 
 @dataclass(frozen=True)
@@ -38,6 +45,19 @@ ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
 )}
 
 #: The algorithm names, in the order the CLI lists them.
-NAMES: tuple[str, ...] = tuple(ALGORITHMS)
+ALGORITHM_NAMES: tuple[str, ...] = tuple(ALGORITHMS)
 
-DEFAULT = "gauss-seidel"
+
+def check_name(src: str, key: str, name: str) -> Algorithm:
+    """The algorithm called ``name`` (ScenarioError naming ``key`` otherwise)."""
+    if name not in ALGORITHMS:
+        raise ScenarioError(src, key, f"one of {', '.join(ALGORITHM_NAMES)}", name)
+    return ALGORITHMS[name]
+
+
+def check_experiment(ex: Experiment, src: str) -> Algorithm:
+    """The experiment's algorithm, after the checks that depend on it: a known name,
+    and a number of steps and recorded samples that fits (ScenarioError)."""
+    algorithm = check_name(src, "experiment.algorithm", ex.algorithm)
+    ex.check_size(src, algorithm.variable_step)
+    return algorithm

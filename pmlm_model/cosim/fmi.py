@@ -18,7 +18,9 @@ import ctypes
 import math
 import re
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +33,7 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 
-from .errors import FMUCallError, RunError
+from .errors import FMUCallError, FmuFileError, RunError
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 #: Distinct (instance, status, kind) entries kept; further kinds are only counted.
@@ -146,76 +148,124 @@ class FmuLog:
 
 
 class Slave:
-    """One FMU instance: raw FMI functions, value references and ctypes buffers."""
+    """One FMU instance: the FMI 2.0 co-simulation calls, nothing else.
+
+    After ``instantiate`` the three calls of a macro step are bound to the
+    instance (``set_real``, ``do_step``, ``get_real``: fmpy's raw ctypes functions
+    with the fmi2Component bound, no Python wrapper between): they return the
+    FMI status, and ``check`` turns a status >= fmi2Discard into FMUCallError at
+    the time the caller passes. Every other call checks its status itself.
+    """
 
     def __init__(self, name: str, type_name: str, fmu_path: Path, unzip_dir: str,
                  log: FmuLog) -> None:
         self.name, self.type, self.path = name, type_name, fmu_path
         self.md = read_model_description(str(fmu_path))
         self.vars = {v.name: v for v in self.md.modelVariables}
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip_dir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=name)
-        self.log = log
-        f = self.fmu._functions
-        self._do, self._get, self._set = f["fmi2DoStep"], f["fmi2GetReal"], f["fmi2SetReal"]
-        self.c: Any = None
-        self.t = 0.0
+        self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip_dir,
+                              modelIdentifier=self.md.coSimulation.modelIdentifier,
+                              instanceName=name)
+        self._functions = self._fmu._functions
+        self._log = log
+        self._c: Any = None
         #: True once a call returned fmi2Fatal: no further FMI call (FMI 2.0 sec. 2.1.3);
         #: freeing such a pythonfmu 0.7.0 instance crashes the process at exit.
         self.fatal = False
-        self.outputs = [v.name for v in self.md.modelVariables if v.causality == "output"]
+        #: Real outputs and inputs, in modelDescription order
+        self.outputs = [v.name for v in self.md.modelVariables
+                        if v.causality == "output" and v.type == "Real"]
         self.inputs = [v.name for v in self.md.modelVariables if v.causality == "input"]
-        # per-step buffers, set by System.initialize()
-        self.in_vr: Any = None
-        self.in_buf: Any = None
-        self.n_in = 0
-        self.links: list[tuple[int, Any, int]] = []
-        self.out_vr: Any = None
-        self.out_buf: Any = None
-        self.n_out = 0
-        self.n_step = 0  #: outputs read every step: the first n_step of out_vr
-        self.out_index: dict[str, int] = {}  #: output -> position in out_buf
-        self.columns: list[str] = []  #: Real outputs in modelDescription order
-        self.column_index: list[int] = []  #: their positions in out_buf
+        self.set_real: Callable[..., int] = _not_instantiated
+        self.do_step: Callable[..., int] = _not_instantiated
+        self.get_real: Callable[..., int] = _not_instantiated
 
-    def check(self, call: str, status: int) -> None:
-        """Raise FMUCallError for a status >= fmi2Discard."""
+    def check(self, call: str, status: int, t: float) -> None:
+        """Raise FMUCallError naming ``call`` and ``t`` for a status >= fmi2Discard."""
         if status >= 2:
             self.fatal = self.fatal or status >= 4
-            raise FMUCallError(RunError(self.name, call, self.t, STATUS[status],
-                                        self.log.text(self.name)))
+            raise FMUCallError(RunError(self.name, call, t, STATUS[status],
+                                        self._log.text(self.name)))
 
     def vr(self, name: str) -> int:
         return self.vars[name].valueReference
 
-    def set_value(self, name: str, value: Any) -> None:
+    def unit(self, name: str) -> str:
+        v = self.vars[name]
+        declared = v.declaredType.unit if v.declaredType is not None else None
+        return v.unit or declared or "1"
+
+    def instantiate(self) -> None:
+        """fmi2Instantiate (logging on, the log's callbacks); binds the step calls."""
+        try:
+            self._fmu.instantiate(callbacks=self._log.callbacks, loggingOn=True)
+        except Exception as exc:  # noqa: BLE001 - fmpy raises plain Exception
+            logged = self._log.text(self.name, min_status=0)
+            raise FmuFileError(self.path, f"fmi2Instantiate of {self.name} failed: {exc}"
+                               + (f"; it logged: {logged}" if logged else "")) from None
+        self._c = self._fmu.component
+        f = self._functions
+        self.set_real = partial(f["fmi2SetReal"], self._c)
+        self.do_step = partial(f["fmi2DoStep"], self._c)
+        self.get_real = partial(f["fmi2GetReal"], self._c)
+
+    def set_value(self, name: str, value: Any, t: float) -> None:
         """Set one variable of any type (parameters, start values)."""
         var = self.vars[name]
         vr = (ctypes.c_uint * 1)(var.valueReference)
-        fn = self.fmu._functions
+        fn = self._functions
         if var.type == "Real":
-            st = fn["fmi2SetReal"](self.c, vr, 1, (ctypes.c_double * 1)(float(value)))
+            st = fn["fmi2SetReal"](self._c, vr, 1, (ctypes.c_double * 1)(float(value)))
         elif var.type in ("Integer", "Enumeration"):
-            st = fn["fmi2SetInteger"](self.c, vr, 1, (ctypes.c_int * 1)(int(value)))
+            st = fn["fmi2SetInteger"](self._c, vr, 1, (ctypes.c_int * 1)(int(value)))
         elif var.type == "Boolean":
-            st = fn["fmi2SetBoolean"](self.c, vr, 1, (ctypes.c_int * 1)(1 if value else 0))
+            st = fn["fmi2SetBoolean"](self._c, vr, 1, (ctypes.c_int * 1)(1 if value else 0))
         else:
-            st = fn["fmi2SetString"](self.c, vr, 1, (ctypes.c_char_p * 1)(str(value).encode()))
-        self.check(f"fmi2Set{var.type}({name})", st)
+            st = fn["fmi2SetString"](self._c, vr, 1,
+                                     (ctypes.c_char_p * 1)(str(value).encode()))
+        self.check(f"fmi2Set{var.type}({name})", st, t)
 
-    def get_outputs(self) -> None:
-        """Every Real output."""
-        self.check("fmi2GetReal", self._get(self.c, self.out_vr, self.n_out, self.out_buf))
+    def initialize(self, start: float, stop: float) -> None:
+        """fmi2SetupExperiment (start, stop defined), enter and exit initialisation mode."""
+        fn, c = self._functions, self._c
+        self.check("fmi2SetupExperiment", fn["fmi2SetupExperiment"](c, 0, 0.0, start, 1, stop),
+                   start)
+        self.check("fmi2EnterInitializationMode", fn["fmi2EnterInitializationMode"](c), start)
+        self.check("fmi2ExitInitializationMode", fn["fmi2ExitInitializationMode"](c), start)
 
-    def get_step_outputs(self) -> None:
-        """The outputs a step needs (connected, bound signal, h_stable)."""
-        if self.n_step:
-            self.check("fmi2GetReal", self._get(self.c, self.out_vr, self.n_step, self.out_buf))
+    def get_state(self, t: float) -> Any:
+        """fmi2GetFMUstate; free it with free_state()."""
+        st = ctypes.c_void_p()
+        self.check("fmi2GetFMUstate", self._functions["fmi2GetFMUstate"](self._c,
+                                                                         ctypes.byref(st)), t)
+        return st
 
-    def set_inputs(self) -> None:
-        buf = self.in_buf
-        for j, src, i in self.links:
-            buf[j] = src[i]
-        if self.n_in:
-            self.check("fmi2SetReal", self._set(self.c, self.in_vr, self.n_in, buf))
+    def set_state(self, state: Any, t: float) -> None:
+        """fmi2SetFMUstate to a state of time ``t``."""
+        self.check("fmi2SetFMUstate", self._functions["fmi2SetFMUstate"](self._c, state), t)
+
+    def free_state(self, state: Any) -> None:
+        self._functions["fmi2FreeFMUstate"](self._c, ctypes.byref(state))
+
+    def close(self) -> None:
+        """fmi2Terminate and fmi2FreeInstance (errors ignored); an instance that returned
+        fmi2Fatal is left alone (never freed), as FMI 2.0 says."""
+        if self._c is None:
+            return
+        if self.fatal:
+            _LEAKED.append(self._fmu)
+        else:
+            try:
+                self._functions["fmi2Terminate"](self._c)
+                self._fmu.freeInstance()
+            except Exception:  # pragma: no cover - best effort on the way out
+                pass
+        self._c = None
+        self.set_real = self.do_step = self.get_real = _not_instantiated
+
+
+#: FMU objects of instances that returned fmi2Fatal; kept alive, never freed.
+_LEAKED: list[Any] = []
+
+
+def _not_instantiated(*args: Any) -> int:
+    raise RuntimeError("FMI call on an instance that is not instantiated (or freed)")

@@ -1,13 +1,15 @@
 """The co-simulation master: a scenario run through FMI 2.0 co-simulation FMUs.
 
-The flow is one direction: ``Scenario`` -> ``System`` (the FMU instances,
-connected and initialised, see system.py; the raw FMI binding is fmi.py) -> an
-algorithm from the registry (algorithms.py: fixed_step.py, adaptive.py) that
-steps the system and fills a ``Recorder`` -> ``RunResult`` with its checks
-evaluated (results.py). A failing FMI call raises ``FMUCallError``; the run stops
-there and keeps what was recorded up to that point.
+The flow is one direction: ``Scenario`` (scenario.py, data) -> ``System`` (the FMU
+instances, loaded and initialised: system.py; the FMI binding is fmi.py) -> a
+``Plan`` compiled once (plan.py: ports, buffers, links, Gauss-Seidel order, output
+grid), for the algorithm the registry names (algorithms.py) -> the algorithm
+(fixed_step.py, adaptive.py; each macro step is coupling.py's) filling a
+``Recorder`` -> ``RunResult`` with its checks evaluated (results.py). A failing
+FMI call raises ``FMUCallError``; the run stops there and keeps what was recorded
+up to that point.
 
-``run_scenario`` is the co-simulation alone; ``pmlm_model.cosim.run.run_checked``
+``run_scenario`` is the co-simulation alone; ``pmlm_model.cosim.checked.run_checked``
 adds the monolithic reference when a check needs it.
 """
 
@@ -22,10 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .algorithms import ALGORITHMS, Algorithm
-from .catalog import FMU_TYPES
+from .algorithms import Algorithm, check_experiment
+from .coupling import settle
 from .errors import FMUCallError, RunError
 from .fmi import FmuLog
+from .plan import Plan, compile_plan, gauss_seidel_order, output_grid
 from .recorder import Recorder
 from .results import RunResult, evaluate
 from .scenario import Scenario
@@ -66,15 +69,14 @@ def log_summary(log: FmuLog, algorithm: Algorithm) -> list[dict]:
     return out
 
 
-def _recorder(system: System, sc: Scenario) -> Recorder:
-    ex = sc.experiment
-    units = system.units()
-    rec = Recorder(list(units), units, ex.n_records, ex.decimation)
+def _recorder(plan: Plan) -> Recorder:
+    units = plan.units()
+    rec = Recorder(list(units), units, plan.grid.n_records)
     a = 0
-    for s in system.slaves.values():
-        rec.sources.append((np.frombuffer(s.out_buf, dtype=np.float64), a, a + s.n_out,
-                            s.column_index))
-        a += s.n_out
+    for p in plan.ports:
+        rec.sources.append((np.frombuffer(p.out_buf, dtype=np.float64), a, a + p.n_out,
+                            p.column_index))
+        a += p.n_out
     return rec
 
 
@@ -95,25 +97,23 @@ def run_scenario(
 
         fmu_paths = ensure_fmus()
     ex = sc.experiment
-    algorithm = ALGORITHMS[ex.algorithm]
+    algorithm = check_experiment(ex, sc.source)
     runner = algorithm.make()
     system = System(sc, fmu_paths)
     error: RunError | None = None
     rec: Recorder | None = None
+    plan: Plan | None = None
     steps = 0
     wall = time.perf_counter()
     try:
-        extra = (sc.checks.signal,) if sc.checks.signal else ()
-        if algorithm.uses_h_stable:
-            extra += tuple(f"{inst}.h_stable" for inst, f in sc.fmus.items()
-                           if "h_stable" in FMU_TYPES[f.type].outputs)
-        system.initialize(ex.start, ex.stop, extra)
-        rec = _recorder(system, sc)
+        system.initialize(ex.start, ex.stop)
+        plan = compile_plan(sc, system, algorithm.variable_step, algorithm.uses_h_stable)
+        settle(plan, ex.start)
+        rec = _recorder(plan)
         rec.sample(ex.start)
-        bound = system.output(sc.checks.signal) if sc.checks.signal else None
         bar = _progress(ex.n_steps, sc.name) if progress else None
         try:
-            steps = runner(system, ex, rec, bar, bound)
+            steps = runner(plan, rec, bar)
         except FMUCallError as exc:
             error = exc.error
             steps = runner.steps
@@ -123,6 +123,11 @@ def run_scenario(
         wall = time.perf_counter() - wall
         messages = log_summary(system.log, algorithm)
         system.close()
+    if plan is None:  # initialisation failed
+        order = gauss_seidel_order(sc, system.slaves)
+        grid = output_grid(ex, algorithm.variable_step)
+    else:
+        order, grid = [p.name for p in plan.order], plan.grid
     if rec is None:
         t, columns, units = np.array([ex.start]), {}, {}
     else:
@@ -135,7 +140,6 @@ def run_scenario(
         wall_time_s=wall, algorithm=ex.algorithm, step=ex.step,
         t_end=error.time if error is not None else ex.stop, error=error,
         warnings=messages, extremes=extremes,
-        extra={"gauss_seidel_order": [s.name for s in system.order],
-               "output_interval": ex.step * ex.decimation, **runner.stats},
+        extra={"gauss_seidel_order": order, "output_interval": grid.interval, **runner.stats},
     )
     return evaluate(res)

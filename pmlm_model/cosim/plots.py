@@ -26,7 +26,7 @@ def plot_run(result: RunResult, out: Path) -> dict[str, Path]:
     ch = result.scenario.checks
     t = result.time
     y = result.columns.get(ch.signal)
-    yr = result.columns.get(ch.reference)
+    yr = result.columns.get(ch.trajectory)
     v = result.columns.get(ch.voltage) if ch.voltage else None
     files: dict[str, Path] = {}
     title = f"{result.scenario.name} ({result.kind})"

@@ -9,17 +9,15 @@ import numpy as np
 
 @dataclass
 class Recorder:
-    """Every Real output, one row per recorded point (fixed steps: every
-    ``decimation``-th step; variable steps: the output grid)."""
+    """Every Real output, one row per point of the output grid (plan.OutputGrid)."""
 
     columns: list[str]
     units: dict[str, str]
     capacity: int
-    decimation: int
     data: np.ndarray = field(init=False)
     time: np.ndarray = field(init=False)
     n: int = 0
-    #: (numpy view of a Slave's output buffer, first column, end column, the buffer
+    #: (numpy view of a port's output buffer, first column, end column, the buffer
     #: positions of those columns)
     sources: list[tuple[np.ndarray, int, int, list[int]]] = field(default_factory=list)
 

@@ -84,7 +84,7 @@ def evaluate(result: RunResult) -> RunResult:
         f"{result.error}",
     ))
     y = result.columns.get(ch.signal) if ch.signal else None
-    yr = result.columns.get(ch.reference) if ch.reference else None
+    yr = result.columns.get(ch.trajectory) if ch.trajectory else None
     if y is not None and yr is not None and y.size:
         v = result.columns.get(ch.voltage, np.zeros_like(y)) if ch.voltage else np.zeros_like(y)
         lo, hi = ch.y_bounds or (-math.inf, math.inf)

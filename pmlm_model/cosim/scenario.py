@@ -18,7 +18,8 @@ required)::
                     maxe, rmse, settling_time   (upper limits, m / m / s)
                     max_dy  (m: max |y - y_ref| against the monolithic reference,
                              which the run then also solves)
-                    signal = "plant.y", reference = "trajectory.y_ref", voltage = "controller.v"
+                    signal = "plant.y", trajectory = "trajectory.y_ref",
+                    voltage = "controller.v"  (``reference`` is the old name of trajectory)
     [reference]     method, rtol, atol, dt_out  (the monolithic reference, ``pmlm reference``)
     [campaign]      Monte Carlo campaign (``pmlm campaign``): parsed and validated by
                     pmlm_model.campaign, ignored by ``pmlm run``
@@ -35,9 +36,6 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from .algorithms import ALGORITHMS as ALGORITHM_INFO
-from .algorithms import DEFAULT as DEFAULT_ALGORITHM
-from .algorithms import NAMES as ALGORITHMS
 from .catalog import (
     CONTROLLER,
     DISTURBANCE,
@@ -53,6 +51,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from .errors import ScenarioError
+from .validate import integer, number, only, string, table
 
 
 @dataclass(frozen=True)
@@ -77,6 +76,12 @@ class Connection:
         return f"{self.src}.{self.src_var} -> {self.dst}.{self.dst_var}"
 
 
+#: The algorithm of a scenario that names none (a name of algorithms.ALGORITHMS).
+DEFAULT_ALGORITHM = "gauss-seidel"
+#: The output grid of a scenario without ``output_interval`` (s): variable steps record
+#: on it, fixed steps about every this long (every step when the step is longer).
+DEFAULT_OUTPUT_INTERVAL = 1e-3
+
 #: Recorded rows a run may hold (memory: 16 outputs x 8 bytes x 1e7 = 1.3 GB at most).
 MAX_SAMPLES = 10_000_000
 
@@ -99,32 +104,33 @@ class Experiment:
 
     @property
     def decimation(self) -> int:
-        """Record every n-th macro step (n >= 1)."""
+        """Under a fixed step: record every n-th macro step (n >= 1)."""
         if self.output_interval is None:
-            return max(1, int(round(1e-3 / self.step))) if self.step < 1e-3 else 1
+            return (max(1, int(round(DEFAULT_OUTPUT_INTERVAL / self.step)))
+                    if self.step < DEFAULT_OUTPUT_INTERVAL else 1)
         ratio = self.output_interval / self.step
         return max(1, int(round(ratio))) if ratio < 2**62 else 2**62
 
-    @property
-    def n_records(self) -> int:
-        """Rows the recorder needs (fixed steps: decimated steps; adaptive: the output grid)."""
-        if ALGORITHM_INFO[self.algorithm].variable_step:
-            interval = self.output_interval or 1e-3
-            return math.ceil((self.stop - self.start) / interval - 1e-9) + 3
-        return self.n_steps // self.decimation + 3
+    def sample_interval(self, variable_step: bool) -> float:
+        """Seconds between recorded samples: the output grid of a variable-step
+        algorithm, ``decimation`` steps of a fixed-step one."""
+        if variable_step:
+            return self.output_interval or DEFAULT_OUTPUT_INTERVAL
+        return self.step * self.decimation
 
-    def check_size(self, src: str) -> None:
-        """Refuse a run whose number of steps or recorded samples is not reasonable."""
+    def check_size(self, src: str, variable_step: bool | None) -> None:
+        """Refuse a run whose number of steps or recorded samples is not reasonable
+        under a fixed- or variable-step algorithm (None: only what holds for both)."""
         span = self.stop - self.start
         steps = span / self.step
         if not (math.isfinite(span) and math.isfinite(steps)) or (
-                not ALGORITHM_INFO[self.algorithm].variable_step and steps > self.max_steps):
+                variable_step is False and steps > self.max_steps):
             raise ScenarioError(src, "experiment.step",
                                 f"at most {self.max_steps} steps from start to stop (raise the "
                                 "limit with --max-steps)", f"{steps:.3g} steps")
-        interval = self.output_interval or (1e-3 if ALGORITHM_INFO[self.algorithm].variable_step
-                                            else self.step * self.decimation)
-        samples = span / interval
+        if variable_step is None:
+            return
+        samples = span / self.sample_interval(variable_step)
         if not samples <= MAX_SAMPLES:
             raise ScenarioError(src, "experiment.output_interval",
                                 f"at most {MAX_SAMPLES} recorded samples", f"{samples:.3g}")
@@ -144,9 +150,9 @@ class Checks:
     rmse: float | None = None
     settling_time: float | None = None
     max_dy: float | None = None  #: limit on max |y - y_reference| (m); runs the reference
-    signal: str = ""
-    reference: str = ""
-    voltage: str = ""
+    signal: str = ""  #: the bounded output (``instance.variable``), "" if none
+    trajectory: str = ""  #: the output ``signal`` tracks (y_ref), "" if none
+    voltage: str = ""  #: the control output, "" if none
 
 
 @dataclass(frozen=True)
@@ -191,21 +197,16 @@ class Scenario:
         src = "command line"
         exp = self.experiment
         if max_steps is not None:
-            if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
-                raise ScenarioError(src, "--max-steps", "an integer >= 1", max_steps)
-            exp = replace(exp, max_steps=max_steps)
+            exp = replace(exp, max_steps=integer(src, "--max-steps", max_steps, 1))
         if step is not None:
-            exp = replace(exp, step=_number(src, "--step", step, positive=True))
+            exp = replace(exp, step=number(src, "--step", step, positive=True))
         if stop is not None:
-            exp = replace(exp, stop=_number(src, "--stop", stop))
-        if algorithm is not None:
-            if algorithm not in ALGORITHMS:
-                raise ScenarioError(src, "--algorithm", f"one of {', '.join(ALGORITHMS)}",
-                                    algorithm)
-            exp = replace(exp, algorithm=algorithm)
+            exp = replace(exp, stop=number(src, "--stop", stop))
+        if algorithm is not None:  # a name the registry knows: algorithms.check_experiment
+            exp = replace(exp, algorithm=string(src, "--algorithm", algorithm))
         if not exp.stop > exp.start:
             raise ScenarioError(src, "--stop", f"a stop time > start = {exp.start}", exp.stop)
-        exp.check_size(src)
+        exp.check_size(src, None)
         fmus = dict(self.fmus)
         for item in sets or ():
             key, sep, text = item.partition("=")
@@ -229,33 +230,6 @@ def _parse_value(text: str) -> Any:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
-
-
-def _number(src: str, key: str, value: Any, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ScenarioError(src, key, "a finite number", value)
-    if positive and not value > 0:
-        raise ScenarioError(src, key, "a number > 0", value)
-    return float(value)
-
-
-def _string(src: str, key: str, value: Any) -> str:
-    if not isinstance(value, str):
-        raise ScenarioError(src, key, "a string", value)
-    return value
-
-
-def _table(src: str, key: str, value: Any) -> dict[str, Any]:
-    if not isinstance(value, dict):
-        raise ScenarioError(src, key, "a table", value)
-    return value
-
-
-def _only(src: str, prefix: str, table: dict[str, Any], allowed: tuple[str, ...]) -> None:
-    for k in table:
-        if k not in allowed:
-            where = f"{prefix}.{k}" if prefix else k
-            raise ScenarioError(src, where, f"one of the keys {', '.join(allowed)} (unknown key)")
 
 
 def _param(src: str, key: str, type_name: str, pname: str, value: Any) -> Any:
@@ -289,7 +263,7 @@ def _param(src: str, key: str, type_name: str, pname: str, value: Any) -> Any:
                 raise ScenarioError(src, key, "numbers separated by commas", value) from exc
             return value
         raise ScenarioError(src, key, "a list of times or a string like \"7, 9, 11\"", value)
-    return _number(src, key, value)
+    return number(src, key, value)
 
 
 def model_parameters(inst: FmuInstance) -> Any:
@@ -336,7 +310,7 @@ def _check_model(src: str, key: str, inst: FmuInstance) -> None:
 def _endpoint(
     src: str, key: str, text: Any, fmus: dict[str, FmuInstance], kind: str
 ) -> tuple[str, str]:
-    s = _string(src, key, text)
+    s = string(src, key, text)
     inst, dot, var = s.partition(".")
     if not dot or inst not in fmus:
         raise ScenarioError(src, key, f"INSTANCE.VARIABLE, INSTANCE one of {', '.join(fmus)}", s)
@@ -361,10 +335,10 @@ def standard_connections(fmus: dict[str, FmuInstance]) -> tuple[Connection, ...]
 
 def _parse_meta(src: str, data: dict[str, Any]) -> dict[str, str]:
     """[scenario]: name, description, paper_says, known_issue (strings)."""
-    meta = _table(src, "scenario", data.get("scenario", {}))
-    _only(src, "scenario", meta, ("name", "description", "paper_says", "known_issue"))
+    meta = table(src, "scenario", data.get("scenario", {}))
+    only(src, "scenario", meta, ("name", "description", "paper_says", "known_issue"))
     for k, v in meta.items():
-        _string(src, f"scenario.{k}", v)
+        string(src, f"scenario.{k}", v)
     return meta
 
 
@@ -372,37 +346,32 @@ def _parse_experiment(src: str, data: dict[str, Any]) -> Experiment:
     """[experiment]: start, stop, step, algorithm, output_interval, step control."""
     if "experiment" not in data:
         raise ScenarioError(src, "experiment", "an [experiment] table with stop and step")
-    ex = _table(src, "experiment", data["experiment"])
-    _only(src, "experiment", ex, ("start", "stop", "step", "algorithm", "output_interval",
+    ex = table(src, "experiment", data["experiment"])
+    only(src, "experiment", ex, ("start", "stop", "step", "algorithm", "output_interval",
                                   "tolerance", "abs_tolerance", "min_step", "max_step",
                                   "max_steps"))
     for k in ("stop", "step"):
         if k not in ex:
             raise ScenarioError(src, f"experiment.{k}", "a number (required)")
-    start = _number(src, "experiment.start", ex.get("start", 0.0))
-    stop = _number(src, "experiment.stop", ex["stop"])
-    step = _number(src, "experiment.step", ex["step"], positive=True)
+    start = number(src, "experiment.start", ex.get("start", 0.0))
+    stop = number(src, "experiment.stop", ex["stop"])
+    step = number(src, "experiment.step", ex["step"], positive=True)
     if not stop > start:
         raise ScenarioError(src, "experiment.stop", f"a stop time > start = {start}", stop)
-    algorithm = _string(src, "experiment.algorithm", ex.get("algorithm", DEFAULT_ALGORITHM))
-    if algorithm not in ALGORITHMS:
-        raise ScenarioError(src, "experiment.algorithm", f"one of {', '.join(ALGORITHMS)}",
-                            algorithm)
+    # the name is checked against the registry where it is read (algorithms.check_experiment)
+    algorithm = string(src, "experiment.algorithm", ex.get("algorithm", DEFAULT_ALGORITHM))
     out_iv = None
     if "output_interval" in ex:
-        out_iv = _number(src, "experiment.output_interval", ex["output_interval"], positive=True)
-    control = {k: _number(src, f"experiment.{k}", ex[k], positive=True)
+        out_iv = number(src, "experiment.output_interval", ex["output_interval"], positive=True)
+    control = {k: number(src, f"experiment.{k}", ex[k], positive=True)
                for k in ("tolerance", "abs_tolerance", "min_step", "max_step") if k in ex}
     if "max_steps" in ex:
-        n = ex["max_steps"]
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ScenarioError(src, "experiment.max_steps", "an integer >= 1", n)
-        control["max_steps"] = n
+        control["max_steps"] = integer(src, "experiment.max_steps", ex["max_steps"], 1)
     experiment = Experiment(start, stop, step, algorithm, out_iv, **control)
     if not experiment.min_step <= experiment.max_step:
         raise ScenarioError(src, "experiment.min_step",
                             f"min_step <= max_step = {experiment.max_step}", experiment.min_step)
-    experiment.check_size(src)
+    experiment.check_size(src, None)
     return experiment
 
 
@@ -411,14 +380,14 @@ def _parse_fmus(src: str, data: dict[str, Any]) -> dict[str, FmuInstance]:
     if "fmus" not in data:
         raise ScenarioError(src, "fmus", "a [fmus.NAME] table per FMU instance")
     fmus: dict[str, FmuInstance] = {}
-    for iname, spec in _table(src, "fmus", data["fmus"]).items():
+    for iname, spec in table(src, "fmus", data["fmus"]).items():
         key = f"fmus.{iname}"
-        spec = _table(src, key, spec)
-        _only(src, key, spec, ("type", "parameters"))
-        tname = _string(src, f"{key}.type", spec.get("type"))
+        spec = table(src, key, spec)
+        only(src, key, spec, ("type", "parameters"))
+        tname = string(src, f"{key}.type", spec.get("type"))
         if tname not in FMU_TYPES:
             raise ScenarioError(src, f"{key}.type", f"an FMU type ({', '.join(FMU_TYPES)})", tname)
-        params = _table(src, f"{key}.parameters", spec.get("parameters", {}))
+        params = table(src, f"{key}.parameters", spec.get("parameters", {}))
         checked = {p: _param(src, f"{key}.parameters.{p}", tname, p, v) for p, v in params.items()}
         fmus[iname] = FmuInstance(iname, tname, checked)
         _check_model(src, f"{key}.parameters", fmus[iname])
@@ -438,8 +407,8 @@ def _parse_connections(src: str, data: dict[str, Any],
             raise ScenarioError(src, "connections", "an array of tables {from, to}", raw)
         for i, c in enumerate(raw):
             key = f"connections[{i}]"
-            c = _table(src, key, c)
-            _only(src, key, c, ("from", "to"))
+            c = table(src, key, c)
+            only(src, key, c, ("from", "to"))
             s, so = _endpoint(src, f"{key}.from", c.get("from"), fmus, "output")
             d, di = _endpoint(src, f"{key}.to", c.get("to"), fmus, "input")
             conns.append(Connection(s, so, d, di))
@@ -454,58 +423,72 @@ def _parse_connections(src: str, data: dict[str, Any],
     return connections
 
 
+#: The signals [checks] reads: key -> (instance type, output) of its default.
+CHECK_SIGNALS: dict[str, tuple[str, str]] = {
+    "signal": (PLANT, "y"),
+    "trajectory": (TRAJECTORY, "y_ref"),
+    "voltage": (CONTROLLER, "v"),
+}
+#: Old names of [checks] keys, still accepted: old -> new.
+OLD_CHECK_KEYS = {"reference": "trajectory"}
+
+
 def _parse_checks(src: str, data: dict[str, Any], fmus: dict[str, FmuInstance]) -> Checks:
-    """[checks]: y_bounds, maxe, rmse, settling_time, max_dy and the signals they read."""
-    ch = _table(src, "checks", data.get("checks", {}))
-    _only(src, "checks", ch, ("y_bounds", "maxe", "rmse", "settling_time", "max_dy", "signal",
-                              "reference", "voltage"))
+    """[checks]: y_bounds, maxe, rmse, settling_time, max_dy and the signals they read
+    (``signal``, ``trajectory``, ``voltage``; ``reference`` is the old name of
+    ``trajectory``). A signal not given defaults to the output of the first instance of
+    its type, or to none ("") when there is no such instance."""
+    ch = dict(table(src, "checks", data.get("checks", {})))
+    only(src, "checks", ch, ("y_bounds", "maxe", "rmse", "settling_time", "max_dy",
+                             *CHECK_SIGNALS, *OLD_CHECK_KEYS))
+    for old, new in OLD_CHECK_KEYS.items():
+        if old in ch:
+            if new in ch:
+                raise ScenarioError(src, f"checks.{old}", f"either {new} or its old name {old}")
+            ch[new] = ch.pop(old)
     bounds = None
     if "y_bounds" in ch:
         b = ch["y_bounds"]
         if not (isinstance(b, list) and len(b) == 2):
             raise ScenarioError(src, "checks.y_bounds", "[y_min, y_max] (m)", b)
-        lo = _number(src, "checks.y_bounds[0]", b[0])
-        hi = _number(src, "checks.y_bounds[1]", b[1])
+        lo = number(src, "checks.y_bounds[0]", b[0])
+        hi = number(src, "checks.y_bounds[1]", b[1])
         if not lo < hi:
             raise ScenarioError(src, "checks.y_bounds", "y_min < y_max", b)
         bounds = (lo, hi)
-    limits = {k: _number(src, f"checks.{k}", ch[k], positive=True)
+    limits = {k: number(src, f"checks.{k}", ch[k], positive=True)
               for k in ("maxe", "rmse", "settling_time", "max_dy") if k in ch}
-    plant, ctrl, traj = (next((n for n, f in fmus.items() if f.type == t), None)
-                         for t in (PLANT, CONTROLLER, TRAJECTORY))
     signals = {}
-    for k, default, kind in (("signal", f"{plant}.y", "output"),
-                             ("reference", f"{traj}.y_ref", "output"),
-                             ("voltage", f"{ctrl}.v", "output")):
-        text = ch.get(k, default)
-        if k not in ch and text.startswith("None."):
-            signals[k] = ""
-            continue
-        inst, var = _endpoint(src, f"checks.{k}", text, fmus, kind)
-        signals[k] = f"{inst}.{var}"
-    if (bounds or limits) and not (signals["signal"] and signals["reference"]):
-        raise ScenarioError(src, "checks", "a signal and a reference (plant and trajectory FMUs)")
+    for k, (type_name, var) in CHECK_SIGNALS.items():
+        if k in ch:
+            inst, var = _endpoint(src, f"checks.{k}", ch[k], fmus, "output")
+            signals[k] = f"{inst}.{var}"
+        else:
+            inst = next((n for n, f in fmus.items() if f.type == type_name), None)
+            signals[k] = "" if inst is None else f"{inst}.{var}"
+    if (bounds or limits) and not (signals["signal"] and signals["trajectory"]):
+        raise ScenarioError(src, "checks", "a signal and a trajectory (plant and trajectory FMUs)")
     return Checks(bounds, limits.get("maxe"), limits.get("rmse"), limits.get("settling_time"),
-                  limits.get("max_dy"), signals["signal"], signals["reference"],
+                  limits.get("max_dy"), signals["signal"], signals["trajectory"],
                   signals["voltage"])
 
 
 def _parse_reference(src: str, data: dict[str, Any]) -> ReferenceOptions:
     """[reference]: method, rtol, atol, dt_out of the monolithic reference."""
-    rf = _table(src, "reference", data.get("reference", {}))
-    _only(src, "reference", rf, ("method", "rtol", "atol", "dt_out"))
+    rf = table(src, "reference", data.get("reference", {}))
+    only(src, "reference", rf, ("method", "rtol", "atol", "dt_out"))
     return ReferenceOptions(
-        _string(src, "reference.method", rf.get("method", "Radau")),
-        _number(src, "reference.rtol", rf.get("rtol", 1e-8), positive=True),
-        _number(src, "reference.atol", rf.get("atol", 1e-10), positive=True),
-        _number(src, "reference.dt_out", rf["dt_out"], positive=True) if "dt_out" in rf else None,
+        string(src, "reference.method", rf.get("method", "Radau")),
+        number(src, "reference.rtol", rf.get("rtol", 1e-8), positive=True),
+        number(src, "reference.atol", rf.get("atol", 1e-10), positive=True),
+        number(src, "reference.dt_out", rf["dt_out"], positive=True) if "dt_out" in rf else None,
     )
 
 
 def parse_scenario(data: dict[str, Any], source: str, name: str) -> Scenario:
     """Validate a parsed TOML document; ``source`` names it in errors."""
     # [campaign] is read by pmlm_model.campaign (pmlm campaign), not here
-    _only(source, "", data, ("scenario", "experiment", "fmus", "connections", "checks",
+    only(source, "", data, ("scenario", "experiment", "fmus", "connections", "checks",
                              "reference", "campaign"))
     meta = _parse_meta(source, data)
     experiment = _parse_experiment(source, data)
@@ -586,7 +569,7 @@ def available_scenarios() -> list[Path]:
 
 
 __all__ = [
-    "ALGORITHMS", "CONTROLLER", "DISTURBANCE", "PLANT", "TRAJECTORY", "Checks", "Connection",
+    "CONTROLLER", "DISTURBANCE", "PLANT", "TRAJECTORY", "Checks", "Connection",
     "Experiment", "FmuInstance", "ReferenceOptions", "Scenario", "ScenarioError",
     "available_scenarios", "find_scenarios", "load_scenario", "parse_scenario",
     "resolve_scenario", "scenario_dirs",

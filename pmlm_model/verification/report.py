@@ -94,9 +94,9 @@ def _window_maxe(t: np.ndarray, e: np.ndarray, w: tuple[float, float] | None) ->
 def run_case(name: str, fmus: dict[str, Path], work: Path, algorithm: str | None = None,
              reference: Any = None) -> tuple[dict[str, Any], Any, Any]:
     """Run one scenario (co-simulation + reference); (row of numbers, cosim, reference)."""
+    from ..cosim.checked import run_checked
     from ..cosim.outputs import write_outputs
     from ..cosim.reference import run_reference
-    from ..cosim.run import run_checked
     from ..cosim.scenario import load_scenario, resolve_scenario
 
     sc = load_scenario(resolve_scenario(name))
@@ -108,7 +108,7 @@ def run_case(name: str, fmus: dict[str, Path], work: Path, algorithm: str | None
     m = cos.metrics
     ch = sc.checks
     steady, disturbed = _steady_windows(sc)
-    e = cos.columns[ch.signal] - cos.columns[ch.reference]
+    e = cos.columns[ch.signal] - cos.columns[ch.trajectory]
     row = {
         "scenario": name, "algorithm": sc.experiment.algorithm, "passed": cos.passed,
         "paper_says": sc.paper_says, "error": None if cos.error is None else str(cos.error),
@@ -138,7 +138,7 @@ def _figure(pair: str, runs: dict[str, Any], path: Path) -> None:
                                (with_, "with constraints", "-")):
         res = runs[name]
         ch = res.scenario.checks
-        t, y, yr = res.time, res.columns[ch.signal], res.columns[ch.reference]
+        t, y, yr = res.time, res.columns[ch.signal], res.columns[ch.trajectory]
         axes[0].plot(t, y * 1e3, style, label=label, lw=1.0)
         axes[1].plot(t, (y - yr) * 1e3, style, label=label, lw=1.0)
         axes[2].plot(t, res.columns[ch.voltage], style, label=label, lw=1.0)
