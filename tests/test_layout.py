@@ -1,0 +1,151 @@
+"""The package's layout, read from the source (AST): no import circle anywhere, the FMI
+binding's private calls stay in the binding, a small package root, nothing imports
+the CLI."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parents[1] / "pmlm_model"
+#: The one module that may call fmpy's raw functions and the binding's private ones.
+BINDING = "pmlm_model.cosim.fmi"
+PRIVATE_FMI = {"_do", "_set", "_get", "_functions"}
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = path.relative_to(PACKAGE.parent).with_suffix("")
+        parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+        out[".".join(parts)] = path
+    return out
+
+
+MODULES = _modules()
+
+
+def _is_package(name: str) -> bool:
+    return MODULES[name].name == "__init__.py"
+
+
+def _resolve(name: str, node: ast.ImportFrom) -> str:
+    """The absolute module an ``ImportFrom`` reads from."""
+    if node.level == 0:
+        return node.module or ""
+    base = name.split(".") if _is_package(name) else name.split(".")[:-1]
+    base = base[: len(base) - (node.level - 1)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
+def _imports(name: str) -> set[str]:
+    """Every module of the package that ``name`` imports, anywhere in the file (module
+    level, functions, ``TYPE_CHECKING`` blocks): ``from X import Y`` counts as X, and
+    as X.Y when X.Y is a module."""
+    tree = ast.parse(MODULES[name].read_text(encoding="utf-8"), str(MODULES[name]))
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            mod = _resolve(name, node)
+            found.add(mod)
+            found.update(f"{mod}.{a.name}" for a in node.names)
+    out = set()
+    for mod in found:
+        while mod and mod not in MODULES:  # an attribute: the module that defines it
+            mod = mod.rpartition(".")[0]
+        if mod and mod != name and mod.startswith("pmlm_model"):
+            out.add(mod)
+    return out
+
+
+def _graph() -> dict[str, set[str]]:
+    """Module -> modules it imports. Importing ``a.b`` runs ``a/__init__.py`` first, so a
+    module also depends on the packages above what it imports."""
+    graph = {}
+    for name in MODULES:
+        deps = set()
+        for mod in _imports(name):
+            deps.add(mod)
+            parent = mod.rpartition(".")[0]
+            while parent and not name.startswith(parent + ".") and parent != name:
+                deps.add(parent)
+                parent = parent.rpartition(".")[0]
+        graph[name] = deps
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components with more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_graph_sees_every_kind_of_import() -> None:
+    """The checker finds imports at module level, in functions and under TYPE_CHECKING,
+    relative and absolute (else the tests below could not fail)."""
+    g = _graph()
+    assert "pmlm_model.cosim.scenario" in g["pmlm_model.cosim.plan"]  # module level
+    assert "pmlm_model.fmus.builder" in g["pmlm_model.cosim.master"]  # in a function
+    assert "pmlm_model.cosim.results" in g["pmlm_model.cosim.plots"]  # TYPE_CHECKING
+    assert "pmlm_model.cosim" in g["pmlm_model.cli.run"]  # the package above what it imports
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == [["a", "b", "c"]]
+
+
+def test_no_import_circle() -> None:
+    assert _cycles(_graph()) == []
+
+
+def test_fmi_private_calls_stay_in_the_binding() -> None:
+    offenders = []
+    for name, path in MODULES.items():
+        if name == BINDING:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Attribute) and node.attr in PRIVATE_FMI:
+                offenders.append(f"{name}:{node.lineno} .{node.attr}")
+    assert offenders == []
+
+
+def test_package_root_is_small() -> None:
+    root = [p.stem for p in PACKAGE.glob("*.py") if p.stem != "__init__"]
+    assert len(root) <= 6, root
+
+
+def _in_cli(name: str) -> bool:
+    return name == "pmlm_model.cli" or name.startswith("pmlm_model.cli.")
+
+
+def test_nothing_outside_the_cli_imports_it() -> None:
+    bad = {n: sorted(filter(_in_cli, deps)) for n, deps in _graph().items() if not _in_cli(n)}
+    assert {n: d for n, d in bad.items() if d} == {}
