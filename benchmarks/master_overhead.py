@@ -1,6 +1,8 @@
 """Macro-steps per second: the paper loop, the same loop of no-op FMUs, fmpy's simulate_fmu.
 
-    python benchmarks/master_overhead.py [--stop 0.5] [--step 1e-4]
+    python benchmarks/master_overhead.py [--stop 0.5] [--step 1e-4] [--repeats 5]
+
+Each case runs ``--repeats`` times; the table gives the median rate.
 
 1. the paper loop (paper_exp_sine_constrained: plant, controller, trajectory,
    disturbance) through the master;
@@ -12,6 +14,7 @@
 from __future__ import annotations
 
 import argparse
+import statistics
 import tempfile
 import time
 from dataclasses import replace
@@ -58,6 +61,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--stop", type=float, default=0.5)
     ap.add_argument("--step", type=float, default=1e-4)
+    ap.add_argument("--repeats", type=int, default=5, help="runs per case (median)")
     args = ap.parse_args()
 
     from fmpy import simulate_fmu
@@ -72,8 +76,11 @@ def main() -> None:
     n = sc.experiment.n_steps
     rows = []
 
-    r = run_scenario(sc, fmus, progress=False)
-    rows.append(("master, paper loop (4 FMUs)", n / r.wall_time_s))
+    def median_rate(run) -> float:
+        return statistics.median(n / run() for _ in range(args.repeats))
+
+    rows.append(("master, paper loop (4 FMUs)",
+                 median_rate(lambda: run_scenario(sc, fmus, progress=False).wall_time_s)))
 
     with tempfile.TemporaryDirectory() as tmp:
         noop = build_noop(Path(tmp))
@@ -81,16 +88,21 @@ def main() -> None:
                        checks=replace(sc.checks, y_bounds=None))
         r0 = run_scenario(bare, noop, progress=False)
         assert r0.error is None, r0.error
-        rows.append(("master, no-op loop (4 FMUs)", n / r0.wall_time_s))
+        rows.append(("master, no-op loop (4 FMUs)",
+                     median_rate(lambda: run_scenario(bare, noop, progress=False).wall_time_s)))
         for label, path in (("simulate_fmu, plant alone", fmus["PMLMPlant"]),
                             ("simulate_fmu, no-op plant alone", noop["PMLMPlant"])):
-            t = time.perf_counter()
-            simulate_fmu(str(path), stop_time=args.stop, step_size=args.step,
-                         output_interval=args.step * 10, fmi_type="CoSimulation")
-            rows.append((label, n / (time.perf_counter() - t)))
+            def simulate(path: Path = path) -> float:
+                t = time.perf_counter()
+                simulate_fmu(str(path), stop_time=args.stop, step_size=args.step,
+                             output_interval=args.step * 10, fmi_type="CoSimulation")
+                return time.perf_counter() - t
+
+            rows.append((label, median_rate(simulate)))
 
     base = rows[0][1]
-    print(f"{n} macro steps of {args.step:g} s ({args.stop:g} s simulated)")
+    print(f"{n} macro steps of {args.step:g} s ({args.stop:g} s simulated), "
+          f"median of {args.repeats} runs")
     print(f"{'case':34s} {'steps/s':>10s} {'us/step':>9s} {'x paper loop':>12s}")
     for label, rate in rows:
         print(f"{label:34s} {rate:10.0f} {1e6 / rate:9.1f} {rate / base:12.2f}")

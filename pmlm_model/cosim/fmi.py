@@ -1,8 +1,9 @@
-"""The raw FMI 2.0 binding of the master: one FMU instance (``Slave``) and the log.
+"""The FMI 2.0 binding of the master: one FMU instance (``Slave``) and the log.
 
-``Slave`` resolves value references and ctypes buffers once and calls fmpy's raw
-FMI functions (no per-call Python wrapper, no allocation), as FMPy's own
-``simulateCS`` does. ``FmuLog`` is the logger callback of every instance: it keeps
+``Slave`` is the only module that calls fmpy's raw FMI functions; the macro-step
+calls it binds to the instance (fmi2SetReal, fmi2DoStep, fmi2GetReal: no per-call
+Python wrapper, no allocation, as FMPy's own ``simulateCS``) are what the coupling
+plan (plan.py) binds to its buffers. ``FmuLog`` is the logger callback of every instance: it keeps
 the last messages of each instance (for error texts) and aggregates warnings and
 errors per (instance, kind) with a count, first/last time and worst value, so a
 run that logs the same warning thousands of times yields one entry.
