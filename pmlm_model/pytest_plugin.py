@@ -101,11 +101,13 @@ class ScenarioFile(pytest.File):
     """A scenario file: its checks are the items; the run is shared by them."""
 
     def collect(self):
+        from .cosim.algorithms import check_experiment
         from .cosim.errors import ScenarioError
         from .cosim.scenario import load_scenario
 
         try:
             self.scenario = load_scenario(self.path)
+            check_experiment(self.scenario.experiment, self.scenario.source)
         except ScenarioError as exc:
             raise self.CollectError(str(exc)) from None
         self._outcome: tuple[str, Any] | None = None
