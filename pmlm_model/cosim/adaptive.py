@@ -49,7 +49,7 @@ class AdaptiveStep:
 
     def __call__(self, plan: Plan, rec: Recorder,
                  progress: Callable[[int], None] | None) -> int:
-        self.plan, self.order = plan, plan.order
+        self.order = plan.order
         ex = plan.experiment
         states = plan.state_outputs
         stable = plan.h_stable
