@@ -82,11 +82,27 @@ def test_stiff_methods_agree():
     assert np.max(np.abs(a["y"] - b["y"])) < 1e-6
 
 
-def test_mass_that_turns_non_positive_stops_the_reference_with_a_clear_error():
-    loop = ClosedLoop(plant=PlantParams(dm_amp=5.0, dm_freq=10.0),
-                      controller=ControllerParams(constrained=False))
-    with pytest.raises(MassError, match="not positive"):
-        simulate(loop, 1.0)
+@pytest.mark.parametrize("method", ["Radau", "BDF", "LSODA"])
+def test_mass_that_turns_non_positive_stops_the_reference_with_a_clear_error(method):
+    # m(t) = m + 5 sin(10 t) reaches zero near 0.34 s, where every stiff solver stalls
+    # (or not) depending on the last bits of its arithmetic: the reference checks the
+    # mass over each segment before solving it, so the outcome is the model's
+    p = PlantParams(dm_amp=5.0, dm_freq=10.0)
+    loop = ClosedLoop(plant=p, controller=ControllerParams(constrained=False))
+    with pytest.raises(MassError, match="not positive") as exc:
+        simulate(loop, 1.0, method=method)
+    assert exc.value.t == pytest.approx(1.5 * np.pi / 10.0)  # the sine's first trough
+    assert exc.value.m_t == pytest.approx(p.m - 5.0)
+
+
+def test_mass_check_refuses_only_the_runs_that_reach_a_non_positive_mass():
+    p = PlantParams(dm_amp=5.0, dm_freq=10.0)  # m(t) > 0 until 0.34 s
+    traj = Trajectory(TrajectoryKind.SMOOTH_STEP, 0.01, rise_time=0.2)
+    loop = ClosedLoop(plant=p, trajectory=traj, controller=ControllerParams(constrained=False))
+    assert simulate(loop, 0.3).t[-1] == 0.3
+    with pytest.raises(MassError) as exc:  # on the segment after the breakpoint at 0.2 s
+        simulate(loop, 0.5)
+    assert 0.2 < exc.value.t < 0.5
 
 
 def test_bad_run_arguments():

@@ -26,6 +26,7 @@ from ..core import (
     Trajectory,
     accel_to_x,
     acceleration,
+    check_mass,
     control,
     friction_force,
     mass,
@@ -105,8 +106,11 @@ def simulate(
 
     ``method`` is any solve_ivp method; the stiff ones (Radau, BDF, LSODA) are
     the ones that work near the bound. The run is split at the reference's and
-    the disturbance's breakpoints. Raises the core's errors (MassError,
-    BoundError) unchanged, and RuntimeError if the solver fails.
+    the disturbance's breakpoints. Each segment's mass is checked over the whole
+    segment before it is solved (``core.check_mass``, as the plant FMU checks a
+    doStep), so a mass m(t) <= 0 raises MassError whatever the solver would have
+    done near it. Raises the core's errors (MassError, BoundError) unchanged, and
+    RuntimeError if the solver fails.
     """
     if not t_stop > t_start:
         raise ValueError(f"t_stop = {t_stop!r} must be > t_start = {t_start!r}")
@@ -132,6 +136,7 @@ def simulate(
     nfev = 0
     wall = time.perf_counter()
     for a, b in zip(edges[:-1], edges[1:]):
+        check_mass(loop.plant, a, b)  # decided by the model, not by where the solver stalls
         last = b == t_stop
         mask = (t_out >= a) & ((t_out <= b) if last else (t_out < b))
         t_seg = t_out[mask]
