@@ -15,6 +15,8 @@ from fmpy.util import read_ref_opt_file
 
 import pmlm_model
 from pmlm_model import core
+from pmlm_model.analysis.sampled import PlantNumerics, zoh_loop
+from pmlm_model.cosim.reference import closed_loop
 from pmlm_model.cosim.scenario import load_scenario, resolve_scenario
 from pmlm_model.verification.crosscheck import CrossCheckError, container_case, model_dir
 
@@ -76,7 +78,7 @@ def test_inputs_exercise_the_models(tree):
 
 
 def test_reference_is_not_the_fmus_output(tree):
-    """The plant reference is Radau's: the FMU's RK4 differs from it, by little."""
+    """The plant reference is Radau's: the FMU's RODAS3 differs from it, by little."""
     d = model_dir(tree[0], "PMLMPlant")
     opt, ref, inp = _files(d)
     res = simulate_fmu(str(d / "PMLMPlant.fmu"), stop_time=opt["StopTime"],
@@ -93,3 +95,21 @@ def test_container_band_and_unstable_scenario(tree):
     sc = load_scenario(resolve_scenario("quickstart")).with_overrides(step=1e-3)
     with pytest.raises(CrossCheckError, match="fixed step 0.001 s fails"):
         container_case(d / "quickstart_closed_loop.fmu", sc)
+
+
+def test_the_coupling_replay_is_what_the_container_computes(tree):
+    """coupling_error's replay (the sampled loop on the core, the plant stepped as the
+    plant FMU steps it, RODAS3 by default) is the container FMU's run: the same
+    computation in another process (seen: 7e-18 m apart; RK4 sub-steps would be 2.5e-7 m
+    apart, the coupling error itself is larger still)."""
+    d = model_dir(tree[0], "quickstart_closed_loop")
+    opt, ref, _ = _files(d)
+    res = simulate_fmu(str(d / "quickstart_closed_loop.fmu"), stop_time=opt["StopTime"],
+                       output_interval=opt["StepSize"], output=["plant.y", "controller.x"])
+    sc = load_scenario(resolve_scenario("quickstart"))
+    h = sc.experiment.step
+    per_out = round(opt["StepSize"] / h)
+    samples = list(zoh_loop(closed_loop(sc), h, (res.size - 1) * per_out, plant=PlantNumerics()))
+    y = np.array([s.y for s, _ in samples[::per_out]])
+    assert np.max(np.abs(y - res["plant.y"])) < 1e-9
+    assert np.max(np.abs(res["plant.y"] - ref["plant.y"])) > 1e-6  # the coupling error

@@ -1,19 +1,76 @@
 """The fixed-step sampled-data loop: controller held over each step (zero-order hold).
 
-This is what a fixed-step Gauss-Seidel co-simulation of the FMUs computes
-(controller reads y(t_k), its v_k is held while the plant integrates over
-[t_k, t_k + h]), written directly on the core functions so that the stability
-study can bisect over the step quickly. It stops at the first error (a bound
-crossing, a non-finite value) and says where.
+This is what a fixed-step Gauss-Seidel co-simulation of the four FMUs computes
+(the controller reads y(t_k), its v_k and the disturbance's F_ext(t_k) are held
+while the plant takes its step over [t_k, t_k + h] as the plant FMU takes it,
+``core.plant_step``), written once on the core functions: the stability study
+bisects over the step with it (``run_sampled``) and the cross-check export replays
+the container FMU's coupling with it (``verification.crosscheck.coupling_error``).
+It stops at the first error (a bound crossing, a non-positive mass, a non-finite
+value) and says where.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
-from ..core import PlantState, PMLMError, control, integrate
+from ..core import RODAS3, ControlOutput, PlantState, PMLMError, control, plant_step
+from ..interfaces.plant import H_INT_DEFAULT, TOLERANCE_DEFAULT
 from .monolithic import ClosedLoop
+
+
+@dataclass(frozen=True)
+class PlantNumerics:
+    """How the plant integrates inside a step: the PMLMPlant parameters of the same
+    names, with the FMU's defaults (RODAS3, h_int = 1 ms, tolerance 1e-8)."""
+
+    integrator: int = RODAS3  #: core.RODAS3 (1) or core.RK4 (0)
+    h_int: float = H_INT_DEFAULT  #: largest sub-step (s)
+    tolerance: float = TOLERANCE_DEFAULT  #: RODAS3's relative tolerance
+
+
+class LoopFailure(PMLMError):
+    """The zero-order-hold loop cannot go on at time ``t``; ``reason`` says why."""
+
+    def __init__(self, t: float, reason: str) -> None:
+        self.t = t
+        self.reason = reason
+        super().__init__(f"at t = {t!r} s: {reason}")
+
+
+def zoh_loop(
+    loop: ClosedLoop, h: float, n: int, t_start: float = 0.0,
+    plant: PlantNumerics = PlantNumerics(),
+) -> Iterator[tuple[PlantState, ControlOutput]]:
+    """Yield the plant's state and the controller's output at t_k = t_start + k h, k = 0..n.
+
+    Between two samples the plant advances by ``core.plant_step`` with v_k and
+    F_ext(t_k) held and the numerics ``plant`` (the RODAS3 first sub-step carried
+    from step to step, as in the FMU). Raises LoopFailure (with the time) at the
+    first core error or non-finite state.
+    """
+    p, cp, traj, dist = loop.plant, loop.controller, loop.trajectory, loop.disturbance
+    s = PlantState(t_start, loop.y0, loop.y_dot0)
+    h_next = None
+    t = t_start
+    try:
+        for k in range(n + 1):
+            t = t_start + k * h
+            s = PlantState(t, s.y, s.y_dot)
+            u = control(cp, s.y, s.y_dot, *traj.evaluate(t))
+            yield s, u
+            if k == n:
+                return
+            s, h_next = plant_step(p, s, u.v, dist.force(t), h, plant.h_int,
+                                   plant.integrator, plant.tolerance, h_next)
+            if not (math.isfinite(s.y) and math.isfinite(s.y_dot)):
+                raise LoopFailure(t, f"the state is not finite (y = {s.y!r} m)")
+    except LoopFailure:
+        raise
+    except PMLMError as exc:
+        raise LoopFailure(t, str(exc)) from exc
 
 
 @dataclass(frozen=True)
@@ -30,33 +87,27 @@ class SampledRun:
 
 
 def run_sampled(
-    loop: ClosedLoop, t_stop: float, h: float, h_int: float = 1e-5, t_start: float = 0.0,
-    v_limit: float = 1e12,
+    loop: ClosedLoop, t_stop: float, h: float, t_start: float = 0.0,
+    plant: PlantNumerics = PlantNumerics(), v_limit: float = 1e12,
 ) -> SampledRun:
     """Run the ZOH loop with communication step ``h`` until ``t_stop`` or the first error.
 
     A run also counts as diverged when |v| exceeds ``v_limit`` (the loop has blown up).
     """
-    cp, p = loop.controller, loop.plant
-    s = PlantState(t_start, loop.y0, loop.y_dot0)
     n = int(round((t_stop - t_start) / h))
-    y_peak = abs(s.y)
+    y_peak = abs(loop.y0)
     v_peak = 0.0
     h_min = math.inf
     maxe = 0.0
-    for k in range(n):
-        t = t_start + k * h
-        try:
-            u = control(cp, s.y, s.y_dot, *loop.trajectory.evaluate(t))
+    try:
+        for s, u in zoh_loop(loop, h, n, t_start, plant):
+            y_peak = max(y_peak, abs(s.y))
             if not abs(u.v) < v_limit:
-                return SampledRun(False, t, y_peak, abs(u.v), h_min, maxe, f"|v| = {u.v:.3g} V")
-            s = integrate(p, PlantState(t, s.y, s.y_dot), u.v, loop.disturbance.force(t), h, h_int)
-        except PMLMError as exc:
-            return SampledRun(False, t, y_peak, v_peak, h_min, maxe, str(exc))
-        if not (math.isfinite(s.y) and math.isfinite(s.y_dot)):
-            return SampledRun(False, t, y_peak, v_peak, h_min, maxe, "non-finite state")
-        y_peak = max(y_peak, abs(s.y))
-        v_peak = max(v_peak, abs(u.v))
-        h_min = min(h_min, u.h_stable)
-        maxe = max(maxe, abs(u.e))
+                return SampledRun(False, s.t, y_peak, abs(u.v), h_min, maxe,
+                                  f"|v| = {u.v:.3g} V")
+            v_peak = max(v_peak, abs(u.v))
+            h_min = min(h_min, u.h_stable)
+            maxe = max(maxe, abs(u.e))
+    except LoopFailure as exc:
+        return SampledRun(False, exc.t, y_peak, v_peak, h_min, maxe, exc.reason)
     return SampledRun(True, t_start + n * h, y_peak, v_peak, h_min, maxe)

@@ -43,7 +43,7 @@ def peak_window_loop(
 
 def survives(loop: ClosedLoop, t0: float, t1: float, h: float) -> bool:
     """True if the fixed-step loop reaches t1 without a bound crossing or blow-up."""
-    return run_sampled(loop, t1, h, h_int=min(h, 2e-5), t_start=t0).ok
+    return run_sampled(loop, t1, h, t0).ok
 
 
 def largest_stable_step(
@@ -85,7 +85,7 @@ def closest_approach(
     held = None
     for gap in sorted(gaps, reverse=True):
         loop, t0, t1 = peak_window_loop(controller.y_max - gap, controller)
-        run = run_sampled(loop, t1, h, h_int=min(h, 2e-5), t_start=t0)
+        run = run_sampled(loop, t1, h, t0)
         if not run.ok:
             break
         held = (gap, run)

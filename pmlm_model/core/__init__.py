@@ -9,7 +9,15 @@ state.
 from .controller import ControlOutput, control, h_stable, rho_bound
 from .disturbance import PulseTrain
 from .errors import BoundError, MassError, ParameterError, PMLMError
-from .integrator import IntegrationError, StepStats, integrate_adaptive, rodas3_step
+from .integrator import (
+    RK4,
+    RODAS3,
+    IntegrationError,
+    StepStats,
+    integrate_adaptive,
+    plant_step,
+    rodas3_step,
+)
 from .params import ControllerParams, PlantParams
 from .plant import (
     PlantState,
@@ -44,6 +52,8 @@ __all__ = [
     "PlantParams",
     "PlantState",
     "PulseTrain",
+    "RK4",
+    "RODAS3",
     "Trajectory",
     "TrajectoryKind",
     "StepStats",
@@ -58,6 +68,7 @@ __all__ = [
     "integrate",
     "integrate_adaptive",
     "mass",
+    "plant_step",
     "rho_bound",
     "ripple_force",
     "rk4_step",

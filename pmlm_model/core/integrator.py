@@ -49,7 +49,7 @@ from typing import NamedTuple
 
 from .errors import ParameterError, PMLMError
 from .params import PlantParams
-from .plant import PlantState, acceleration, acceleration_partials
+from .plant import PlantState, acceleration, acceleration_partials, check_mass, integrate
 
 # Default tolerances of ``integrate_adaptive``: over 0.5 s of stick, slip and reversals
 # (benchmarks/plant_integrator.py) position errors of 2e-9 m (0.1 ms communication steps)
@@ -62,6 +62,8 @@ RTOL = 1e-8
 ATOL = 1e-10
 #: Default absolute tolerance of the velocity yd (m/s).
 ATOL_V = 1e-8
+#: The plant's integrators, by the value of the PMLMPlant parameter ``integrator``.
+RK4, RODAS3 = 0, 1
 
 _SAFETY = 0.9
 _FAC_MIN = 0.2
@@ -265,3 +267,34 @@ def integrate_adaptive(
                 f"more than {_MAX_STEPS} plant sub-steps in [{state.t!r}, {t_end!r}] s; "
                 "loosen rtol/atol/atol_v or shorten the communication step"
             )
+
+
+def plant_step(
+    p: PlantParams,
+    state: PlantState,
+    v: float,
+    F_ext: float,
+    dt: float,
+    h_int: float,
+    integrator: int = RODAS3,
+    tolerance: float = RTOL,
+    h0: float | None = None,
+) -> tuple[PlantState, float | None]:
+    """One communication step of the plant over [t, t + dt], v and F_ext held.
+
+    The mass is checked over the whole step first (``check_mass``: refused whole,
+    before any sub-step). ``integrator`` RODAS3: ``integrate_adaptive`` with sub-steps
+    of at most ``h_int``, rtol = ``tolerance``, atol = 0.01 ``tolerance`` (m) and
+    atol_v = ``tolerance`` (m/s), starting with the sub-step ``h0``; RK4: equal RK4
+    sub-steps of at most h_int and ``stable_substep`` (``integrate``). Returns the
+    state at t + dt and the first sub-step to try in the next step (None for RK4).
+    These are the PMLMPlant parameters of the same names and defaults.
+    """
+    check_mass(p, state.t, state.t + dt)
+    if integrator == RODAS3:
+        new, stats = integrate_adaptive(p, state, v, F_ext, dt, h_int, tolerance,
+                                        0.01 * tolerance, tolerance, h0)
+        return new, stats.h_next
+    if integrator == RK4:
+        return integrate(p, state, v, F_ext, dt, h_int), None
+    raise ParameterError("integrator", integrator, f"{RK4} (RK4) or {RODAS3} (RODAS3)")

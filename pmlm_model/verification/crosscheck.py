@@ -15,15 +15,16 @@ scipy, with the FMU's default parameters (= the core's defaults):
 
 - PMLMPlant: eq (1)-(6) solved by Radau (rtol 1e-10), restarted at every grid point
   with the inputs held over the step, as a co-simulation FMU sees them. So the
-  artefact checks the FMU's RK4 sub-stepping as well as its wiring.
+  artefact checks the FMU's integration inside a step (by default error-controlled
+  RODAS3 sub-steps, ``core.plant_step``) as well as its wiring.
 - RobustBoundedController: ``core.control`` (eq 25) on the held inputs.
 - Trajectory, Disturbance: ``core.Trajectory`` / ``core.PulseTrain``.
 - The container: the monolithic continuous-time closed loop (``monolithic.simulate``,
   Radau rtol 1e-10). The container couples its components by a zero-order hold at
   the scenario's step, so its outputs differ from the continuous loop by the
-  coupling error; the export replays that coupling on the core and keeps only
-  variables whose coupling error lies inside fmpy's band at every sample (see
-  ``coupling_error``).
+  coupling error; the export replays that coupling on the core (the sampled loop,
+  the plant stepped as the FMU steps it) and keeps only variables whose coupling
+  error lies inside fmpy's band at every sample (see ``coupling_error``).
 
 Hold semantics (FMI 2.0 co-simulation): an importer sets the inputs at t_k, calls
 doStep(t_k, h) and reads the outputs at t_k+1 before setting the next inputs, so
@@ -45,6 +46,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 
 from .. import __version__, core
+from ..analysis.sampled import LoopFailure, PlantNumerics, zoh_loop
 from ..cosim.scenario import Scenario, load_scenario, resolve_scenario
 
 __all__ = [
@@ -80,6 +82,8 @@ CONTAINER_VARIABLES = (
 )
 #: Rows of a reference file: the cross-check tools flag more than 1000 samples.
 MAX_ROWS = 1001
+#: The plant's integrators, by its parameter ``integrator``.
+_INTEGRATOR = {core.RK4: "RK4", core.RODAS3: "RODAS3"}
 
 
 class CrossCheckError(RuntimeError):
@@ -187,7 +191,8 @@ def plant_case(fmu: Path) -> Case:
         "carriage breaks away from rest and sticks again.\n\n"
         "Reference: eq (1)-(6) with the FMU's default parameters (Table 1), solved by "
         f"scipy Radau (rtol {RTOL:g}, atol {ATOL:g}), restarted at every grid point with "
-        "the inputs held over the step. The FMU integrates with RK4 sub-steps (h_int), so "
+        "the inputs held over the step. The FMU integrates each step with error-controlled "
+        "RODAS3 sub-steps (parameters `integrator` = 1, `tolerance`, at most `h_int`), so "
         "the comparison checks its numerics, including the stiff regularised friction at "
         "zero velocity. `y_ddot` at t_k is eq (1) with the inputs of t_k-1 (held).\n"
     )
@@ -260,56 +265,44 @@ def _container_parameter(fmu: Path, name: str) -> float:
 
 
 def coupling_error(sc: Scenario, t: np.ndarray, continuous: dict[str, np.ndarray],
-                   h_int: float) -> dict[str, tuple[float, float]]:
+                   plant: PlantNumerics) -> dict[str, tuple[float, float]]:
     """Replay the container's coupling on the core; per variable (max |error|, outliers).
 
     The container steps all components by the scenario's step h, then transfers the
     connections in order, so the plant integrates over [t_k, t_k + h] with
-    v_k = control(y(t_k), y_ref(t_k)) held (Gauss-Seidel, zero-order hold). This loop
-    uses core.integrate (RK4, sub-step h_int) and core.control. The result is compared
-    with the continuous reference by fmpy's own validate_signal: the fraction of
-    samples outside its band, and the largest deviation.
+    v_k = control(y(t_k), y_ref(t_k)) held (Gauss-Seidel, zero-order hold). The replay
+    is the sampled loop on the core (``analysis.sampled.zoh_loop``), whose plant steps
+    as the plant FMU does (``core.plant_step`` with the container's ``plant.integrator``,
+    ``plant.h_int`` and ``plant.tolerance``). The result is compared with the continuous
+    reference by fmpy's own validate_signal: the fraction of samples outside its band,
+    and the largest deviation.
     """
     from fmpy.cross_check import validate_signal
 
     from ..cosim.reference import closed_loop
 
     loop = closed_loop(sc)
-    p, cp, traj, dist = loop.plant, loop.controller, loop.trajectory, loop.disturbance
+    p, dist = loop.plant, loop.disturbance
     h = sc.experiment.step
     per_out = int(round((t[1] - t[0]) / h))
     rec: dict[str, list[float]] = {k: [] for k in CONTAINER_VARIABLES}
-
-    def record(s: core.PlantState) -> core.ControlOutput:
-        r = traj.evaluate(s.t)
-        u = core.control(cp, s.y, s.y_dot, *r)
-        f = dist.force(s.t)
-        rec["plant.y"].append(s.y)
-        rec["plant.y_dot"].append(s.y_dot)
-        rec["plant.y_ddot"].append(core.acceleration(p, s.t, s.y, s.y_dot, u.v, f))
-        rec["controller.x"].append(u.x)
-        rec["controller.rho"].append(u.rho)
-        rec["controller.h_stable"].append(u.h_stable)
-        rec["trajectory.y_ref"].append(r[0])
-        return u
-
-    t0 = float(t[0])
-    state = core.PlantState(t0, loop.y0, loop.y_dot0)
     try:
-        u = record(state)
-        for k in range(1, (t.size - 1) * per_out + 1):
-            state = core.integrate(p, state, u.v, dist.force(state.t), h, h_int)
-            state = core.PlantState(t0 + k * h, state.y, state.y_dot)
-            if not (math.isfinite(state.y) and math.isfinite(state.y_dot)):
-                raise core.PMLMError(f"the state is not finite (y = {state.y!r} m)")
-            if k % per_out == 0:
-                u = record(state)
-            else:
-                u = core.control(cp, state.y, state.y_dot, *traj.evaluate(state.t))
-    except core.PMLMError as exc:
+        for k, (s, u) in enumerate(zoh_loop(loop, h, (t.size - 1) * per_out, float(t[0]),
+                                            plant)):
+            if k % per_out:
+                continue
+            rec["plant.y"].append(s.y)
+            rec["plant.y_dot"].append(s.y_dot)
+            rec["plant.y_ddot"].append(core.acceleration(p, s.t, s.y, s.y_dot, u.v,
+                                                         dist.force(s.t)))
+            rec["controller.x"].append(u.x)
+            rec["controller.rho"].append(u.rho)
+            rec["controller.h_stable"].append(u.h_stable)
+            rec["trajectory.y_ref"].append(loop.trajectory.evaluate(s.t)[0])
+    except LoopFailure as exc:
         raise CrossCheckError(
             f"scenario {sc.name}: the zero-order-hold loop at the fixed step {h:g} s fails "
-            f"at t = {state.t:.6g} s ({exc}); choose a scenario that is stable at its step"
+            f"at t = {exc.t:.6g} s ({exc.reason}); choose a scenario that is stable at its step"
         ) from None
     out = {}
     for name in CONTAINER_VARIABLES:
@@ -343,8 +336,10 @@ def container_case(fmu: Path, sc: Scenario) -> Case:
     missing = [n for n in CONTAINER_VARIABLES if n not in continuous]
     if missing:
         raise CrossCheckError(f"scenario {sc.name}: the container has no {', '.join(missing)}")
-    h_int = _container_parameter(fmu, "plant.h_int")
-    errors = coupling_error(sc, t, continuous, h_int)
+    plant = PlantNumerics(int(_container_parameter(fmu, "plant.integrator")),
+                          _container_parameter(fmu, "plant.h_int"),
+                          _container_parameter(fmu, "plant.tolerance"))
+    errors = coupling_error(sc, t, continuous, plant)
     bad = {n: e for n, e in errors.items() if e[1] > 0.0}
     if bad:
         raise CrossCheckError(
@@ -367,9 +362,10 @@ def container_case(fmu: Path, sc: Scenario) -> Case:
         f"scipy Radau rtol {RTOL:g}, atol {ATOL:g}), which has no hold. The container "
         "differs from it by the coupling error. The band fmpy's validate_result applies is "
         "10 % of each reference signal's range (plus 1 % of the run in time). The export "
-        "replays the container's coupling on `pmlm_model.core` (same step, RK4 sub-step "
-        f"h_int = {h_int:g} s) and keeps a variable only if that replay stays inside the "
-        "band at every sample:\n\n"
+        "replays the container's coupling on `pmlm_model.core` (same step; the plant "
+        f"integrated as the plant FMU does, {_INTEGRATOR[plant.integrator]} with h_int = "
+        f"{plant.h_int:g} s, tolerance {plant.tolerance:g}) and keeps a variable only if "
+        "that replay stays inside the band at every sample:\n\n"
         "| variable | coupling error max | band half-width | ratio |\n|---|---|---|---|\n"
         f"{rows}\n\n"
         "Left out: `controller.e` (the hold delays y by about h/2, an error of "
