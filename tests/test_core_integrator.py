@@ -10,6 +10,8 @@ from scipy.integrate import solve_ivp
 
 import pmlm_model.core.integrator as integrator_module
 from pmlm_model.core import (
+    RK4,
+    RODAS3,
     IntegrationError,
     MassError,
     ParameterError,
@@ -19,6 +21,7 @@ from pmlm_model.core import (
     acceleration_partials,
     integrate,
     integrate_adaptive,
+    plant_step,
     rodas3_step,
     stable_substep,
 )
@@ -251,3 +254,22 @@ def test_bad_tolerances_name_the_field(kwargs, field):
     with pytest.raises(ParameterError, match=rf"parameter {field} = "):
         integrate_adaptive(P, PlantState(0.0, 0.0, 0.0), 1.0, 0.0, 1e-4, **args)
 
+
+
+def test_plant_step_takes_the_plant_fmus_step():
+    """plant_step maps the FMU's parameters (integrator, h_int, tolerance) onto the core."""
+    s0 = PlantState(0.0, 0.01, 0.0)
+    new, h_next = plant_step(P, s0, 60.0, 0.0, 1e-3, 1e-3, RODAS3, 1e-6)
+    want, stats = integrate_adaptive(P, s0, 60.0, 0.0, 1e-3, 1e-3, 1e-6, 1e-8, 1e-6)
+    assert (new, h_next) == (want, stats.h_next)  # the same call, the same arithmetic
+    new, h_next = plant_step(P, s0, 60.0, 0.0, 1e-3, 1e-3, RK4)
+    assert (new, h_next) == (integrate(P, s0, 60.0, 0.0, 1e-3, 1e-3), None)
+    with pytest.raises(ParameterError, match="integrator"):
+        plant_step(P, s0, 60.0, 0.0, 1e-3, 1e-3, 2)
+
+
+def test_plant_step_refuses_a_step_whose_mass_turns_non_positive_inside_it():
+    p = PlantParams(dm_amp=5.0, dm_freq=10.0)  # m(t) > 0 at both ends of [0.3, 0.6] s
+    assert p.m + 5.0 * math.sin(3.0) > 0.0 and p.m + 5.0 * math.sin(6.0) > 0.0
+    with pytest.raises(MassError):
+        plant_step(p, PlantState(0.3, 0.0, 0.0), 0.0, 0.0, 0.3, 1e-3)
