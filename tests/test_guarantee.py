@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 from pmlm_model.core import ControllerParams, PlantParams, mass, to_x, to_y, vel_to_y
+from pmlm_model.core import controller as core_controller
 from pmlm_model.cosim.reference import run_reference
 from pmlm_model.cosim.scenario import load_scenario
+from pmlm_model.verification import guarantee
 from pmlm_model.verification.guarantee import (
     compute_guarantee,
     guarantee_for_run,
@@ -27,6 +29,18 @@ from pmlm_model.verification.guarantee import (
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 PAPER = ControllerParams()  # Kp 100, Kv 10, S 1, gamma 0.6954, bounds +-0.101 m
 PLANT = PlantParams()
+
+
+def test_h_and_c_of_eq_15_are_the_controllers():
+    """One H and one C: the guarantee evaluates core.controller's, over x with dy/dx."""
+    assert guarantee.inertia is core_controller.inertia
+    assert guarantee.damping is core_controller.damping
+    x = np.array([0.0, 3.0])
+    g = guarantee.dy_dx(x, PAPER.L)
+    assert g == pytest.approx(PAPER.L / (math.pi * (1.0 + x * x)))
+    assert guarantee.dy_dx(x, PAPER.L, constrained=False) == pytest.approx([1.0, 1.0])
+    H = guarantee.inertia(PLANT.R, PLANT.m, PLANT.kf, g)
+    assert H == pytest.approx(PLANT.R * PLANT.m * PAPER.L / (PLANT.kf * math.pi * (1 + x * x)))
 
 
 def test_zeta3_and_R_for_the_paper_gains():

@@ -22,8 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..core import ControllerParams, PlantParams, friction_force, ripple_force, to_x, vel_to_x
-from ..core.controller import damping as core_damping
-from ..core.controller import inertia as core_inertia
+from ..core.controller import damping, inertia
 
 if TYPE_CHECKING:
     from ..analysis.monolithic import ClosedLoop
@@ -36,22 +35,13 @@ ULTIMATE_FACTOR = 1.1
 WINDOW_FRACTION = 0.2
 
 
-# --- eq (15)-(16): H and C of the transformed model -------------------------------------
+# --- eq (15)-(16): H and C of the transformed model are core.controller's inertia and
+# damping, evaluated with the gain g = dy/dx over x (arrays or numbers) ------------------
 
-def _gain(x: Any, L: float, constrained: bool) -> Any:
-    """g = dy/dx = L / (pi (1 + x^2)) of eq (10) (1 without the transformation)."""
+def dy_dx(x: Any, L: float, constrained: bool = True) -> Any:
+    """g = dy/dx = L / (pi (1 + x^2)) of eq (10) over x (1 without the transformation)."""
     x = np.asarray(x, dtype=float)
     return L / (math.pi * (1.0 + x * x)) if constrained else np.ones_like(x)
-
-
-def inertia(x: Any, m: Any, R: float, kf: float, L: float, constrained: bool = True) -> Any:
-    """H of eq (15) over x (core.controller.inertia); R m / kf without the transformation."""
-    return core_inertia(R, np.asarray(m, dtype=float), kf, _gain(x, L, constrained))
-
-
-def damping(x: Any, ke: float, L: float, constrained: bool = True) -> Any:
-    """C of eq (15) over x (core.controller.damping); ke without the transformation."""
-    return core_damping(ke, _gain(x, L, constrained))
 
 
 def mass_range(
@@ -255,9 +245,10 @@ def compute_guarantee(
     lo, hi = float(min(x_range)), float(max(x_range))
     m_lo, m_hi = mass_range(plant, t_range)
     near, far = _abs_range(lo, hi) if con else (0.0, 0.0)
-    H_min = float(inertia(far, m_lo, plant.R, plant.kf, L, con)) if m_lo > 0 else 0.0
-    H_max = float(inertia(near, m_hi, plant.R, plant.kf, L, con))
-    C_min, C_max = (float(damping(v, plant.ke, L, con)) for v in (far, near))
+    g_far, g_near = dy_dx(far, L, con), dy_dx(near, L, con)
+    H_min = float(inertia(plant.R, m_lo, plant.kf, g_far)) if m_lo > 0 else 0.0
+    H_max = float(inertia(plant.R, m_hi, plant.kf, g_near))
+    C_min, C_max = float(damping(plant.ke, g_far)), float(damping(plant.ke, g_near))
     z1, z2 = lyapunov_bounds(H_min, H_max, cp.Kp, cp.Kv, cp.S)
     z3 = zeta3(cp)
     R41, R38 = radius_eq41(cp.gamma, z3), radius_eq38(cp.gamma, z3)
@@ -355,9 +346,9 @@ def run_signals(sc: Scenario, result: RunResult, loop: ClosedLoop | None = None
     xrdd = k * (qr * yrdd + 2.0 * xr * xrd * yrd) if con else yrdd
     e, ed = x - xr, xd - xrd
     # Phi of eq (23) from the true and nominal H, C, F of eq (15)
-    H = inertia(x, m_t, p.R, p.kf, L, con)
-    Hn = inertia(x, cp.m_n, cp.R_n, cp.kf_n, L, con)
-    C, Cn = damping(x, p.ke, L, con), damping(x, cp.ke_n, L, con)
+    g = dy_dx(x, L, con)
+    H, Hn = inertia(p.R, m_t, p.kf, g), inertia(cp.R_n, cp.m_n, cp.kf_n, g)
+    C, Cn = damping(p.ke, g), damping(cp.ke_n, g)
     nom = cp.nominal
     d_n = np.array([friction_force(nom, v) + ripple_force(nom, s)
                     for v, s in zip(yd.tolist(), y.tolist())])
