@@ -1,6 +1,6 @@
 """Monolithic continuous-time reference: the closed loop as one ODE, solved by scipy.
 
-Plant, controller, reference and disturbance are the core's functions, composed
+Plant, controller, trajectory and disturbance are the core's functions, composed
 into one right-hand side; nothing is held between samples, so this is the
 continuous-time system whose claims the paper makes. It tells numerical
 (co-simulation) error from model error.
@@ -105,7 +105,7 @@ def simulate(
     """Solve the closed loop on [t_start, t_stop] and sample it every ``dt_out``.
 
     ``method`` is any solve_ivp method; the stiff ones (Radau, BDF, LSODA) are
-    the ones that work near the bound. The run is split at the reference's and
+    the ones that work near the bound. The run is split at the trajectory's and
     the disturbance's breakpoints. Each segment's mass is checked over the whole
     segment before it is solved (``core.check_mass``, as the plant FMU checks a
     doStep), so a mass m(t) <= 0 raises MassError whatever the solver would have

@@ -1,10 +1,10 @@
 """Stability study of the fixed-step (zero-order-hold) loop near the bound (docs/design.md,
 section "Sampled-data stability near the bound (h_stable)").
 
-For a sine reference whose peak comes within ``gap`` of the upper bound, find by
+For a sine trajectory whose peak comes within ``gap`` of the upper bound, find by
 bisection the largest communication step with which the sampled loop survives
 the approach to the peak, and set it against the controller's own estimate
-h_stable at the peak. Also: which references a digital controller sampling at
+h_stable at the peak. Also: which trajectories a digital controller sampling at
 a given rate can hold, with and without a voltage limit.
 """
 
@@ -34,7 +34,7 @@ class StepLimit:
 def peak_window_loop(
     amplitude: float, controller: ControllerParams, before: float = 1.0, after: float = 0.5
 ) -> tuple[ClosedLoop, float, float]:
-    """(loop, t0, t1): started on the sine reference ``before`` s ahead of its first peak."""
+    """(loop, t0, t1): started on the sine trajectory ``before`` s ahead of its first peak."""
     ref = Trajectory(TrajectoryKind.SINE, amplitude, OMEGA)
     t0 = T_PEAK - before
     y0, yd0, _ = ref.evaluate(t0)

@@ -220,7 +220,7 @@ def controller_case(fmu: Path) -> Case:
     readme = (
         f"Inputs: the measured position y = {a:g} sin(2 pi t) m comes within 0.7 mm of both "
         f"bounds ({cp.y_min:g}, {cp.y_max:g}) m, where the transformation of eq (8) makes "
-        "x and the voltage large; the reference trajectory is 0.095 sin(2 pi t - 0.1) m with "
+        "x and the voltage large; the trajectory input y_ref is 0.095 sin(2 pi t - 0.1) m with "
         "its derivatives.\n\n"
         "Reference: `pmlm_model.core.control` (eq 25, with eq 8-12 and the rho of eq 22) with "
         "the FMU's default parameters, on the inputs held over each step: the outputs at t_k "

@@ -188,7 +188,7 @@ class Guarantee:
     d_bar_y: float  #: worst |y - y_ref| under d_bar over x_ref in x_range (m)
     d_bar_y_linear: float  #: first-order value (L/pi) d_bar/(1 + x^2) at the |x| nearest 0 (m)
     d_r_y: float  #: worst |y - y_ref| under d(r) over x_ref in x_range (m)
-    x_op: float | None = None  #: operating point of the reference (x_ref), if given
+    x_op: float | None = None  #: operating point of the trajectory (x_ref), if given
     d_bar_y_op: float | None = None  #: |y - y_ref| bound under d_bar at x_op (m)
     d_bar_y_op_linear: float | None = None  #: first order (L/pi) d_bar/(1 + x_op^2) (m)
 
@@ -372,7 +372,7 @@ def run_signals(sc: Scenario, result: RunResult, loop: ClosedLoop | None = None
 
 
 def _initial_norm(sc: Scenario, loop: ClosedLoop) -> float:
-    """|delta(t0)| from the scenario's initial state and reference (eq 24)."""
+    """|delta(t0)| from the scenario's initial state and trajectory (eq 24)."""
     cp = loop.controller
     t0 = sc.experiment.start
     yr, yrd, _ = loop.trajectory.evaluate(t0)

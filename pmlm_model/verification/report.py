@@ -142,7 +142,7 @@ def _figure(pair: str, runs: dict[str, Any], path: Path) -> None:
         axes[0].plot(t, y * 1e3, style, label=label, lw=1.0)
         axes[1].plot(t, (y - yr) * 1e3, style, label=label, lw=1.0)
         axes[2].plot(t, res.columns[ch.voltage], style, label=label, lw=1.0)
-    axes[0].plot(t, yr * 1e3, "k--", lw=0.8, label="reference")
+    axes[0].plot(t, yr * 1e3, "k--", lw=0.8, label="trajectory y_ref")
     for b in runs[with_].scenario.checks.y_bounds or ():
         axes[0].axhline(b * 1e3, color="r", lw=0.8, ls=":")
     axes[0].plot([], [], "r:", label="bounds +-101 mm")
@@ -289,8 +289,8 @@ def render(data: dict[str, Any]) -> str:
         out += ["", "Wall times depend on what else the machine runs (see the end of this "
                 "page); the step counts are the load-independent comparison. The explicit "
                 "steps stay below h_stable, microseconds near the bound, for as long as the "
-                "reference stays there; the implicit ones are limited by accuracy only.",
-                "", "The paper scenarios therefore use `implicit` where the reference comes "
+                "trajectory stays there; the implicit ones are limited by accuracy only.",
+                "", "The paper scenarios therefore use `implicit` where the trajectory comes "
                 "close to the bound; `paper_exp_sine_constrained` (peak 6 mm from the bound, "
                 "h_stable >= 0.26 ms) and the unconstrained baselines run at a fixed 0.1 ms "
                 "Gauss-Seidel step.", ""]
@@ -298,7 +298,7 @@ def render(data: dict[str, Any]) -> str:
         out += [
             "## How close to the bound can a fixed-step loop go?",
             "",
-            "Sine references 0.1-gap sin(t/4) whose peak comes within `gap` of y_max, run "
+            "Sine trajectories 0.1-gap sin(t/4) whose peak comes within `gap` of y_max, run "
             "from 1 s before the first peak to 0.5 s after it in the fixed-step "
             "zero-order-hold loop (`pmlm_model.analysis.sampled`, the same computation as a "
             "Gauss-Seidel co-simulation), the largest stable step found by bisection "
@@ -310,7 +310,7 @@ def render(data: dict[str, Any]) -> str:
             "h_stable is a safe estimate (the measured limit is 1.2-3.5 times larger) and it "
             "tightens as the peak approaches the bound, where the derivative gain in y grows "
             "like (1 + x^2). Of the gaps tried, a digital controller at the paper's gains "
-            "without a voltage limit holds a reference peaking 5 mm from the bound at 10 kHz "
+            "without a voltage limit holds a trajectory peaking 5 mm from the bound at 10 kHz "
             "and 10 mm at 1 kHz, and no closer; with a limit (v_max = 48 V or 300 V) it stays "
             "inside the bounds even 1 mm away, at the price of a larger tracking error while "
             "the voltage saturates.",
