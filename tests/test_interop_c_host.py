@@ -75,12 +75,15 @@ def test_c_host_runs_the_plant_with_libpython_preloaded(host, fmus):
         assert rows[0][2] == s.get("y")
         for k in range(STEPS):
             t = k * H
-            v = AMP * math.sin(6.283185307179586 * FREQ * t)
-            s.set("v", v)
+            tk, vk, yk = rows[k + 1]
+            # the host's v(t) is C arithmetic (its compiler may contract or reorder it):
+            # the same profile to rounding, and the plant here gets the value the host applied
+            assert vk == pytest.approx(AMP * math.sin(2.0 * math.pi * FREQ * t), rel=1e-12,
+                                       abs=1e-12)
+            assert abs(tk - (t + H)) < 1e-15
+            s.set("v", vk)
             s.t = t
             s.step(H)
-            tk, vk, yk = rows[k + 1]
-            assert vk == v and abs(tk - (t + H)) < 1e-15
             assert abs(yk - s.get("y")) <= 1e-15, (k, yk, s.get("y"))
     finally:
         s.close()
