@@ -149,3 +149,21 @@ def _in_cli(name: str) -> bool:
 def test_nothing_outside_the_cli_imports_it() -> None:
     bad = {n: sorted(filter(_in_cli, deps)) for n, deps in _graph().items() if not _in_cli(n)}
     assert {n: d for n, d in bad.items() if d} == {}
+
+
+def test_cosim_stages_import_only_the_stages_above_them() -> None:
+    """The order of pmlm_model/cosim's docstring is the order of its imports."""
+    import re
+
+    import pmlm_model.cosim as cosim
+
+    doc = cosim.__doc__ or ""
+    helpers = set(re.findall(r"(\w+)\.py", doc.split("\n\n")[1]))
+    stages = re.findall(r"^    (\w+)\.py", doc, re.M)
+    modules = {p.stem for p in (PACKAGE / "cosim").glob("*.py")}
+    assert set(stages) | helpers | {"__init__"} == modules
+    graph = _graph()
+    for k, name in enumerate(stages):
+        deps = {d.rpartition(".")[2] for d in graph[f"pmlm_model.cosim.{name}"]
+                if d.startswith("pmlm_model.cosim.")}
+        assert deps <= set(stages[:k]) | helpers, (name, deps - set(stages[:k]) - helpers)

@@ -1,5 +1,25 @@
 """Co-simulation of the PMLM FMUs: scenario files, the fmpy-based master, results, plots.
 
+The stages of a run, one way (each module imports only modules above it in this list,
+and the helpers errors.py, catalog.py, validate.py, interrupt.py, fmu_file.py):
+
+    scenario.py      the scenario file, validated into a frozen Scenario (data)
+    fmi.py           the FMI 2.0 binding of one instance (Slave) and the FMU log
+    system.py        the scenario's FMU instances, loaded and initialised
+    plan.py          the coupling plan, compiled once: ports, buffers, links, the
+                     Gauss-Seidel order, the output grid
+    coupling.py      one macro step on the plan (gauss_seidel_step), FMU state rollback
+    recorder.py      the outputs on the output grid
+    fixed_step.py,   the algorithms
+    adaptive.py
+    algorithms.py    their registry, by name (read where the plan is compiled)
+    results.py       RunResult: checks, metrics, the verdict line
+    master.py        a run (run_scenario)
+    reference.py     the scenario on the monolithic reference (analysis/monolithic.py)
+    checked.py       a run with every check, the reference comparison included
+    plots.py,        the result folder
+    outputs.py
+
 Uses fmpy/numpy/matplotlib; never imported by FMU code.
 """
 

@@ -38,7 +38,9 @@ class Port:
     name: str
     #: (input position, source output buffer, position there), one per connected input
     links: tuple[tuple[int, Any, int], ...]
+    in_vr: Any  #: value references of the connected inputs (ctypes array)
     in_buf: Any
+    out_vr: Any  #: value references of the Real outputs, the step's first (ctypes array)
     out_buf: Any
     n_out: int
     n_step: int  #: outputs a step reads: the first n_step of out_buf
@@ -163,7 +165,8 @@ def compile_plan(sc: Scenario, system: System, variable_step: bool,
         out_vr = (ctypes.c_uint * n_out)(*(s.vr(o) for o in order))
         out_buf = (ctypes.c_double * n_out)()
         ports[name] = Port(
-            slave=s, name=name, links=(), in_buf=None, out_buf=out_buf, n_out=n_out,
+            slave=s, name=name, links=(), in_vr=None, in_buf=None, out_vr=out_vr,
+            out_buf=out_buf, n_out=n_out,
             n_step=n_step, out_index=out_index,
             column_index=[out_index[o] for o in s.outputs],
             set_inputs=_nothing, do_step=s.do_step,
@@ -173,12 +176,12 @@ def compile_plan(sc: Scenario, system: System, variable_step: bool,
     for name, p in ports.items():
         conns = [c for c in sc.connections if c.dst == name]
         n_in = len(conns)
-        in_vr = (ctypes.c_uint * n_in)(*(p.slave.vr(c.dst_var) for c in conns))
+        p.in_vr = (ctypes.c_uint * n_in)(*(p.slave.vr(c.dst_var) for c in conns))
         p.in_buf = (ctypes.c_double * n_in)()
         p.links = tuple((j, ports[c.src].out_buf, ports[c.src].out_index[c.src_var])
                         for j, c in enumerate(conns))
         if n_in:
-            p.set_inputs = partial(p.slave.set_real, in_vr, n_in, p.in_buf)
+            p.set_inputs = partial(p.slave.set_real, p.in_vr, n_in, p.in_buf)
     ex = sc.experiment
     plan = Plan(
         experiment=ex,
