@@ -9,7 +9,7 @@ from .common import EXIT_FAIL, EXIT_OK, bad_input, error, writable_dir
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from ..fmus.builder import FMU_NAMES, BuildError, build_fmus
+    from ..fmus.builder import FMU_NAMES, BuildError, ForeignFmuError, build_fmus
 
     try:
         unknown = [n for n in args.names if n not in FMU_NAMES]
@@ -22,6 +22,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
         return bad_input(exc)
     try:
         paths = build_fmus(args.names or None, dest=args.dest)
+    except ForeignFmuError as exc:  # bad input: a user's file in the way, nothing built
+        return bad_input(exc)
     except BuildError as exc:
         error(exc)
         return EXIT_FAIL

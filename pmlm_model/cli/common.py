@@ -7,14 +7,17 @@ stopped early, or a check failed; 2 bad input, found before anything ran.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import re
 import sys
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 from ..cosim.algorithms import NAMES as ALGORITHM_NAMES
 from ..cosim.errors import ScenarioError
+from ..cosim.folder import OutputFolder
 from ..cosim.scenario import Scenario, load_scenario, resolve_scenario
 
 EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2
@@ -58,6 +61,35 @@ def out_dir(args: argparse.Namespace, name: str, n: int, suffix: str = "") -> Pa
     if args.out:
         return Path(args.out) / file_name(name) if n > 1 else Path(args.out)
     return Path("results") / f"{file_name(name)}{suffix}"
+
+
+#: What ``--force`` allows, in the help of every command that has it.
+FORCE_HELP = ("replace an output folder (or file, or symlink) that is not pmlm output, as a "
+              "whole; without it such a path is an error and nothing is changed")
+
+
+def add_force(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
+
+
+def claim_folders(stack: contextlib.ExitStack, targets: Sequence[tuple[str, Path]],
+                  option: str, force: bool) -> list[OutputFolder]:
+    """Lock and check the output folder of each (scenario source, folder) before anything
+    runs: two scenarios that would write one folder are refused (ScenarioError), so are a
+    folder another pmlm process is writing and one that is not pmlm output (folder.py).
+    The locks are released when ``stack`` closes."""
+    seen: dict[str, str] = {}
+    for source, target in targets:
+        key = os.path.normcase(str(Path(target).parent.resolve() / Path(target).name))
+        if key in seen:
+            raise ScenarioError("command line", "SCENARIO", "scenarios that write distinct "
+                                "folders (nothing ran; run them one at a time, each with its "
+                                "own --out)", f"{seen[key]} and {source} both write {target}")
+        seen[key] = source
+    folders = []
+    for _, target in targets:
+        folders.append(stack.enter_context(OutputFolder(target, option, force)))
+    return folders
 
 
 def writable_dir(path: str | Path, option: str) -> Path:

@@ -5,16 +5,20 @@ from __future__ import annotations
 import argparse
 
 from ..cosim.errors import ScenarioError
-from .common import EXIT_FAIL, EXIT_OK, add_fmu_dir, bad_input, fmu_paths
+from ..cosim.folder import OutputWriteError
+from .common import EXIT_FAIL, EXIT_OK, add_fmu_dir, add_force, bad_input, error, fmu_paths
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
     from ..verification.crosscheck import CrossCheckError, export_crosscheck
 
     try:
-        dirs = export_crosscheck(args.dest, fmu_paths(args), args.scenario)
+        dirs = export_crosscheck(args.dest, fmu_paths(args), args.scenario, force=args.force)
     except (ScenarioError, CrossCheckError) as exc:
         return bad_input(exc)
+    except OutputWriteError as exc:
+        error(exc)
+        return EXIT_FAIL
     for d in dirs:
         print(d)
     if not args.verify:
@@ -39,4 +43,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--junit", default=None, metavar="FILE",
                    help="with --verify: write JUnit XML")
     add_fmu_dir(p)
+    add_force(p)
     p.set_defaults(func=_cmd_export)

@@ -3,21 +3,25 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 from pathlib import Path
 
 from ..cosim.errors import ScenarioError
+from ..cosim.folder import OutputWriteError
 from .common import (
     EXIT_FAIL,
     EXIT_OK,
     add_fmu_dir,
+    add_force,
     add_overrides,
     bad_input,
+    claim_folders,
+    error,
     fmu_paths,
     load_all,
     load_one,
     out_dir,
-    writable_dir,
 )
 
 #: The four paper simulation scenarios `pmlm reference` tabulates without arguments.
@@ -26,25 +30,37 @@ PAPER_SIM = ("paper_sim_step_unconstrained", "paper_sim_step_constrained",
 
 
 def _run(args: argparse.Namespace, plots: bool) -> int:
-    from ..cosim.outputs import write_outputs
+    with contextlib.ExitStack() as stack:
+        return _run_locked(args, plots, stack)
+
+
+def _run_locked(args: argparse.Namespace, plots: bool, stack: contextlib.ExitStack) -> int:
+    from ..cosim.outputs import write_result
     from ..cosim.results import message_lines, verdict_line
     from ..cosim.run import run_checked
     from ..fmus.builder import ensure_fmus
 
     try:
         scenarios = load_all(args)
-        outs = [writable_dir(out_dir(args, sc.name, len(scenarios)), "--out")
-                for sc in scenarios]
+        folders = claim_folders(stack, [(sc.source, out_dir(args, sc.name, len(scenarios)))
+                                        for sc in scenarios], "--out", args.force)
         fmus = fmu_paths(args) or ensure_fmus()
     except ScenarioError as exc:
         return bad_input(exc)
     passed = 0
-    for sc, out in zip(scenarios, outs):
+    for sc, folder in zip(scenarios, folders):
+        out = folder.target
         try:
             res = run_checked(sc, fmus, progress=not args.quiet)
         except ScenarioError as exc:
             return bad_input(exc)
-        write_outputs(res, out, plots=plots)
+        try:
+            write_result(res, folder, plots=plots)
+        except OutputWriteError as exc:
+            print(verdict_line(res), flush=True)
+            error(exc)
+            return EXIT_FAIL
+        folder.release()
         passed += res.passed
         print(verdict_line(res), flush=True)
         for line in message_lines(res):
@@ -67,7 +83,12 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_reference(args: argparse.Namespace) -> int:
-    from ..cosim.outputs import write_outputs
+    with contextlib.ExitStack() as stack:
+        return _reference(args, stack)
+
+
+def _reference(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
+    from ..cosim.outputs import write_result
     from ..cosim.reference import run_reference
     from ..cosim.results import verdict_line
 
@@ -76,9 +97,9 @@ def _cmd_reference(args: argparse.Namespace) -> int:
         args.scenarios = list(PAPER_SIM)
     try:
         scenarios = load_all(args, overrides=False)
-        if not table:
-            for sc in scenarios:
-                writable_dir(out_dir(args, sc.name, len(scenarios), "-reference"), "--out")
+        folders = [] if table else claim_folders(
+            stack, [(sc.source, out_dir(args, sc.name, len(scenarios), "-reference"))
+                    for sc in scenarios], "--out", args.force)
         results = [run_reference(sc) for sc in scenarios]
     except ScenarioError as exc:
         return bad_input(exc)
@@ -96,13 +117,22 @@ def _cmd_reference(args: argparse.Namespace) -> int:
                   f"{m.settling_time:7.3f} {m.time_outside_bounds:6.3f} {m.v_peak:10.1f} "
                   f"{r.wall_time_s:6.2f}  {r.scenario.paper_says}")
         return EXIT_OK if all(r.completed for r in results) else EXIT_FAIL
-    for r in results:
-        write_outputs(r, out_dir(args, r.scenario.name, len(results), "-reference"))
+    for r, folder in zip(results, folders):
+        try:
+            write_result(r, folder)
+        except OutputWriteError as exc:
+            error(exc)
+            return EXIT_FAIL
         print(verdict_line(r))
     return EXIT_OK if all(r.passed for r in results) else EXIT_FAIL
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
+    with contextlib.ExitStack() as stack:
+        return _compare(args, stack)
+
+
+def _compare(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     import numpy as np
 
     from ..cosim.outputs import write_outputs
@@ -112,25 +142,32 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     try:
         sc = load_one(args)
         out = Path(args.out) if args.out else out_dir(args, sc.name, 1, "-compare")
-        writable_dir(out, "--out")
+        (folder,) = claim_folders(stack, [(sc.source, out)], "--out", args.force)
         cos, ref = compare(sc, fmu_paths(args), progress=not args.quiet)
     except ScenarioError as exc:
         return bad_input(exc)
-    write_outputs(cos, out / "cosimulation")
-    write_outputs(ref, out / "reference")
     sig = sc.checks.signal
     dy_max, t_at = cos.extra["reference_max_abs_dy"], cos.extra["reference_max_abs_dy_time"]
+    try:
+        with folder.write() as tmp:
+            write_outputs(cos, tmp / "cosimulation")
+            write_outputs(ref, tmp / "reference")
+            if np.isfinite(dy_max):
+                plot_compare(cos.time, cos.columns[sig],
+                             np.interp(cos.time, ref.time, ref.columns[sig]), sc.name, tmp)
+            data = {"scenario": sc.name, "signal": sig, "max_abs_dy": dy_max, "at_time": t_at,
+                    "step": sc.experiment.step, "algorithm": sc.experiment.algorithm,
+                    "cosimulation_completed": cos.completed,
+                    "cosimulation_error": None if cos.error is None else str(cos.error),
+                    "t_end": cos.t_end}
+            (tmp / "compare.json").write_text(json.dumps(data, indent=2) + "\n",
+                                              encoding="utf-8")
+    except OutputWriteError as exc:
+        error(exc)
+        return EXIT_FAIL
     if not np.isfinite(dy_max):
         print(f"{sc.name}: nothing to compare (cosimulation: {cos.error}, reference: {ref.error})")
         return EXIT_FAIL
-    plot_compare(cos.time, cos.columns[sig], np.interp(cos.time, ref.time, ref.columns[sig]),
-                 sc.name, out)
-    data = {"scenario": sc.name, "signal": sig, "max_abs_dy": dy_max, "at_time": t_at,
-            "step": sc.experiment.step, "algorithm": sc.experiment.algorithm,
-            "cosimulation_completed": cos.completed,
-            "cosimulation_error": None if cos.error is None else str(cos.error),
-            "t_end": cos.t_end}
-    (out / "compare.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
     print(f"{sc.name}: max |dy| = {dy_max*1e3:.6f} mm at t = {t_at:.4f} s "
           f"({sc.experiment.algorithm}, step {sc.experiment.step:g} s"
           f"{'' if cos.completed else ', co-simulation stopped: ' + str(cos.error)})")
@@ -150,6 +187,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                             "for several)")
         add_fmu_dir(p)
         add_overrides(p)
+        add_force(p)
         if name == "run":
             p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
         else:
@@ -161,6 +199,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="scenario files (default: table of the four paper simulation scenarios)")
     p.add_argument("--out", default=None,
                    help="output folder (default results/<scenario>-reference/)")
+    add_force(p)
     p.set_defaults(func=_cmd_reference)
 
     p = sub.add_parser("compare", help="co-simulation against the monolithic reference")
@@ -170,4 +209,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tol", type=float, default=None, help="exit 1 if max |dy| > TOL (m)")
     add_fmu_dir(p)
     add_overrides(p)
+    add_force(p)
     p.set_defaults(func=_cmd_compare)

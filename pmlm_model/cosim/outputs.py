@@ -1,4 +1,10 @@
-"""The result folder of a run: timeseries.csv, summary.json, junit.xml and the plots."""
+"""The result folder of a run: timeseries.csv, summary.json, junit.xml and the plots.
+
+``write_result`` writes them through an ``OutputFolder`` (folder.py): into a temporary
+folder that replaces the target whole, with the ``.pmlm-output`` marker; summary.json's
+"files" then lists every file of the folder. ``write_outputs`` writes them into a folder
+as it is (for work folders of their own).
+"""
 
 from __future__ import annotations
 
@@ -10,6 +16,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from .folder import MARKER, OutputFolder
 from .plots import plot_run
 from .results import METRIC_KEYS, RunResult, json_number, versions
 
@@ -29,7 +36,7 @@ def summary(result: RunResult) -> dict[str, Any]:
         "paper_says": sc.paper_says or None,
         "checks": [
             {"name": c.name, "limit": json_number(c.limit), "value": json_number(c.value),
-             "passed": c.passed, "text": c.text}
+             "passed": c.passed, "status": c.status, "text": c.text}
             for c in result.checks
         ],
         "metrics": {k: json_number(m.get(k)) for k in METRIC_KEYS},
@@ -82,15 +89,19 @@ def read_csv(path: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray], dict[
 def write_junit(result: RunResult, path: Path) -> None:
     """junit.xml: one test suite per scenario, one test case per check."""
     name = result.scenario.name
-    fails = sum(not c.passed for c in result.checks)
+    fails = sum(c.passed is False for c in result.checks)
+    skipped = sum(c.passed is None for c in result.checks)
+    counts = f'tests="{len(result.checks)}" failures="{fails}" skipped="{skipped}"'
     lines = ['<?xml version="1.0" encoding="UTF-8"?>',
-             f'<testsuites tests="{len(result.checks)}" failures="{fails}">',
-             f'  <testsuite name={quoteattr(name)} tests="{len(result.checks)}" '
-             f'failures="{fails}" time="{result.wall_time_s:.3f}">']
+             f'<testsuites {counts}>',
+             f'  <testsuite name={quoteattr(name)} {counts} '
+             f'time="{result.wall_time_s:.3f}">']
     for c in result.checks:
         lines.append(f'    <testcase classname={quoteattr(f"{result.kind}.{name}")} '
                      f'name={quoteattr(c.name)}>')
-        if not c.passed:
+        if c.passed is None:
+            lines.append(f'      <skipped message={quoteattr(c.text)}/>')
+        elif not c.passed:
             msg = c.text
             if result.scenario.known_issue:
                 msg += f" (known issue: {result.scenario.known_issue})"
@@ -100,8 +111,15 @@ def write_junit(result: RunResult, path: Path) -> None:
     path.write_text("\n".join(lines), encoding="utf-8")
 
 
-def write_outputs(result: RunResult, out: Path, plots: bool = True) -> dict[str, Path]:
-    """Write every output file into ``out``; returns name -> path."""
+def write_summary(data: dict[str, Any], path: Path) -> None:
+    """summary.json (strict JSON: no NaN)."""
+    path.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+
+
+def write_outputs(result: RunResult, out: Path, plots: bool = True,
+                  marker: bool = False) -> dict[str, Path]:
+    """Write every output file into ``out``; returns name -> path. ``marker``: the folder
+    gets the ``.pmlm-output`` marker (written by OutputFolder), listed in summary.json."""
     out.mkdir(parents=True, exist_ok=True)
     files = {"timeseries": out / "timeseries.csv", "summary": out / "summary.json",
              "junit": out / "junit.xml"}
@@ -111,6 +129,15 @@ def write_outputs(result: RunResult, out: Path, plots: bool = True) -> dict[str,
         files.update(plot_run(result, out))
     data = summary(result)
     data["files"] = {k: p.name for k, p in files.items()}
-    files["summary"].write_text(json.dumps(data, indent=2, allow_nan=False) + "\n",
-                                encoding="utf-8")
+    if marker:
+        data["files"]["marker"] = MARKER
+    write_summary(data, files["summary"])
     return files
+
+
+def write_result(result: RunResult, folder: OutputFolder, plots: bool = True) -> dict[str, Path]:
+    """The result folder of a run, replacing ``folder.target`` whole (folder.py); returns
+    name -> final path. OutputWriteError (a full disk...) leaves the previous result."""
+    with folder.write() as tmp:
+        files = write_outputs(result, tmp, plots, marker=True)
+    return {k: folder.target / p.relative_to(tmp) for k, p in files.items()}

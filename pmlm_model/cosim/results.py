@@ -27,13 +27,19 @@ METRIC_KEYS = ("y_max", "y_min", "maxe", "rmse", "overshoot", "settling_time",
 
 @dataclass
 class Check:
-    """One requirement: ``value`` compared with ``limit``."""
+    """One requirement: ``value`` compared with ``limit``. ``passed`` is None when the
+    check is not evaluated (a stopped run that has not broken it yet)."""
 
     name: str
     limit: Any
     value: Any
-    passed: bool
+    passed: bool | None
     text: str = ""
+
+    @property
+    def status(self) -> str:
+        """One of "passed", "failed", "not evaluated"."""
+        return {True: "passed", False: "failed"}.get(self.passed, "not evaluated")
 
 
 @dataclass
@@ -73,8 +79,23 @@ def _fmt(x: float) -> str:
     return f"{x * 1e3:.3f} mm"
 
 
+#: Checks on a maximum over the run: a stopped run that already broke one fails it.
+_RUNNING_MAX = ("y_max", "y_min", "reference_dy", "maxe")
+
+
+def _stopped(check: Check) -> Check:
+    """A check of a run that stopped early: failed if the samples so far already break it
+    (a running maximum cannot recover), else not evaluated (the rest never ran)."""
+    if check.name in _RUNNING_MAX and check.passed is False:
+        return check
+    return replace(check, passed=None,
+                   text=f"not evaluated (the run stopped): {check.text}")
+
+
 def evaluate(result: RunResult) -> RunResult:
-    """Compute the metrics and the checks of ``result`` (in place; returns it)."""
+    """Compute the metrics and the checks of ``result`` (in place; returns it). After a
+    run that stopped early only "completed" and the checks already broken are decided;
+    the others are not evaluated (Check.passed None)."""
     sc, ch = result.scenario, result.scenario.checks
     checks: list[Check] = []
     stop = sc.experiment.stop
@@ -112,6 +133,8 @@ def evaluate(result: RunResult) -> RunResult:
             value = getattr(m, name)
             ok = bool(math.isfinite(value) and value <= limit)
             checks.append(Check(name, limit, value, ok, f"{name} = {value:.6g} <= {limit:.6g}"))
+    if not result.completed:
+        checks = checks[:1] + [_stopped(c) for c in checks[1:]]
     result.checks = checks
     return result
 
@@ -163,7 +186,7 @@ def verdict_line(result: RunResult) -> str:
         parts.append(f"y [{m.y_min*1e3:.2f}, {m.y_max*1e3:.2f}] mm  MAXE {m.maxe*1e3:.3f} mm  "
                      f"RMSE {m.rmse*1e3:.3f} mm")
     parts.append(f"{result.steps} steps  {result.wall_time_s:.2f} s")
-    failed = [c.text for c in result.checks if not c.passed and c.name != "completed"]
+    failed = [c.text for c in result.checks if c.passed is False and c.name != "completed"]
     if result.error is not None:
         failed.insert(0, f"error: {result.error}")
     if failed:

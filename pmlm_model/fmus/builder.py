@@ -97,6 +97,37 @@ class BuildError(RuntimeError):
     """An FMU could not be built or failed validation."""
 
 
+class ForeignFmuError(BuildError):
+    """A file in the way of an FMU to build is not one this builder wrote: never replaced."""
+
+
+#: The generationTool of every FMU this builder writes (how a file is recognised as ours).
+GENERATION_TOOL_TAG = "pmlm_model.fmus.builder"
+_TOOL_RE = re.compile(rb'\sgenerationTool="([^"]*)"')
+
+
+def _is_ours(path: Path) -> bool:
+    """``path`` is a regular file, a zip whose modelDescription.xml names this builder."""
+    if path.is_symlink() or not path.is_file():
+        return False
+    try:
+        with zipfile.ZipFile(path) as zf:
+            head = zf.read("modelDescription.xml")[:4000]
+    except (OSError, KeyError, EOFError, zipfile.BadZipFile, ValueError):
+        return False
+    m = _TOOL_RE.search(head)
+    return bool(m) and GENERATION_TOOL_TAG.encode() in m.group(1)
+
+
+def _refuse_foreign(path: Path) -> None:
+    """ForeignFmuError if ``path`` exists and is not an FMU this builder wrote."""
+    if (path.exists() or path.is_symlink()) and not _is_ours(path):
+        raise ForeignFmuError(
+            f"{path} is not an FMU built by pmlm-model (no generationTool "
+            f"{GENERATION_TOOL_TAG!r} in a readable modelDescription.xml, or a symlink); it is "
+            "never rebuilt over: move it away or choose another folder")
+
+
 # -- inputs and stamps -----------------------------------------------------------
 
 
@@ -290,7 +321,7 @@ def _complete_xml(root: ET.Element, table, name: str, guid: str) -> bytes:
 
     root.set("guid", guid)
     root.attrib.pop("generationDateAndTime", None)
-    root.set("generationTool", f"PythonFMU {pythonfmu_version} + pmlm_model.fmus.builder")
+    root.set("generationTool", f"PythonFMU {pythonfmu_version} + {GENERATION_TOOL_TAG}")
     cosim = root.find("CoSimulation")
     cosim.set("modelIdentifier", name)
     cosim.set("canGetAndSetFMUstate", "true")
@@ -387,8 +418,12 @@ def _build_one(name: str, digest: str, dest: Path) -> Path:
 
     path = dest / f"{name}.fmu"
     tmp = dest / f".{name}.fmu.{os.getpid()}.tmp"
-    tmp.write_bytes(data)
+    tmp.unlink(missing_ok=True)  # a leftover of a killed build (a symlink: only the link)
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+                 | getattr(os, "O_BINARY", 0), 0o644)
     try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
         problems = validate_fmu(str(tmp))
         if problems:
             raise BuildError(f"{name}.fmu fails fmpy validation:\n  " + "\n  ".join(problems))
@@ -413,10 +448,15 @@ def _check_names(names: Iterable[str] | None) -> list[str]:
 def build_fmus(names: list[str] | None = None, dest: str | Path | None = None) -> list[Path]:
     """Build the named FMUs (default: all four) into ``dest`` (default: the user cache).
 
-    Returns the FMU paths. Raises BuildError if an FMU fails fmpy validation.
-    The same sources always give byte-identical files.
+    Returns the FMU paths. Raises BuildError if an FMU fails fmpy validation, and
+    ForeignFmuError (before building anything) if a file in a given ``dest`` that an
+    FMU would replace is not one this builder wrote. The same sources always give byte-identical
+    files.
     """
     names = _check_names(names)
+    if dest is not None:  # a folder of the user's (the cache holds only ours)
+        for n in names:
+            _refuse_foreign(Path(dest) / f"{n}.fmu")
     dest = Path(dest) if dest is not None else default_dest()
     dest.mkdir(parents=True, exist_ok=True)
     digest = source_stamp()
@@ -441,12 +481,17 @@ def ensure_fmus(dest: str | Path | None = None) -> dict[str, Path]:
 
     Up to date means a readable zip (every CRC checked) whose GUID equals the one
     derived from the current sources, so this costs one hash of the inputs and one
-    pass over each FMU when nothing changed. An existing file that is corrupt or
-    stale is rebuilt with one line on stderr (pmlm_model.fmus.cache.problem).
+    pass over each FMU when nothing changed. An existing file that is stale (an FMU of
+    this builder from other sources) is rebuilt with one line on stderr
+    (pmlm_model.fmus.cache.problem); so is a corrupt one in the cache. In a folder given
+    by the user, a file that is not an FMU this builder wrote (another tool's FMU, a
+    corrupt file, a symlink to an out-of-date FMU) is never replaced: ForeignFmuError,
+    before anything is built.
     """
     from .cache import cache_dir, problem
 
     digest = source_stamp()
+    user_folder = dest is not None
     dest = Path(dest) if dest is not None else cache_dir(digest)
     out = {}
     stale = []
@@ -454,6 +499,8 @@ def ensure_fmus(dest: str | Path | None = None) -> dict[str, Path]:
         path = dest / f"{n}.fmu"
         out[n] = path
         why = problem(path, _guid(digest, n))
+        if why is not None and user_folder:
+            _refuse_foreign(path)
         if why is not None:
             if why != "missing":
                 print(f"pmlm: rebuilding {path}: {why}", file=sys.stderr)

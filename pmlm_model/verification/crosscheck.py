@@ -426,9 +426,16 @@ def _readme(case: Case) -> str:
 
 
 def write_case(case: Case, dest: str | Path) -> Path:
-    """Write one case into its model directory under ``dest``; returns the directory."""
+    """Write one case into its model directory under ``dest`` as it is (no marker, no
+    lock: ``export_crosscheck`` replaces each model directory whole); returns it."""
     d = model_dir(dest, case.model)
     d.mkdir(parents=True, exist_ok=True)
+    _write_files(case, d)
+    return d
+
+
+def _write_files(case: Case, d: Path) -> None:
+    """The files of one case in folder ``d``."""
     fmu = d / f"{case.model}.fmu"
     if case.fmu.resolve() != fmu.resolve():
         shutil.copyfile(case.fmu, fmu)
@@ -438,17 +445,29 @@ def write_case(case: Case, dest: str | Path) -> Path:
     _write_csv(d / f"{case.model}_ref.csv", t, case.reference)
     (d / f"{case.model}_ref.opt").write_text(case.opt.text(), encoding="utf-8")
     (d / "README.md").write_text(_readme(case), encoding="utf-8")
-    return d
+
+
+_SINGLE = ("PMLMPlant", "RobustBoundedController", "Trajectory", "Disturbance")
 
 
 def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
-                      scenario: str | Path | Scenario = CONTAINER_SCENARIO) -> list[Path]:
+                      scenario: str | Path | Scenario = CONTAINER_SCENARIO,
+                      force: bool = False) -> list[Path]:
     """Write the cross-check tree of the four FMUs and a container FMU into ``dest``.
 
     ``fmus``: name -> FMU path (default: ``build.ensure_fmus()``); ``scenario``: the
     closed loop of the container FMU (a name, a path or a Scenario; it must be stable
     at its fixed step, else CrossCheckError). Returns the model directories.
+
+    Each model directory is a pmlm output folder (cosim/folder.py): claimed (locked,
+    ForeignOutput if it holds a file of someone else's, unless ``force``) before any
+    work, and replaced whole only after every case was computed; so a failing export
+    leaves an earlier one as it was.
     """
+    import contextlib
+    import tempfile
+
+    from ..cosim.folder import OutputFolder
     from ..fmus.builder import ensure_fmus
     from ..interop.container import build_container
 
@@ -456,16 +475,18 @@ def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
         resolve_scenario(scenario))
     if fmus is None:
         fmus = ensure_fmus()
-    cases = [plant_case(Path(fmus["PMLMPlant"])),
-             controller_case(Path(fmus["RobustBoundedController"])),
-             trajectory_case(Path(fmus["Trajectory"])),
-             disturbance_case(Path(fmus["Disturbance"]))]
     name = f"{sc.name}_closed_loop"
-    d = model_dir(dest, name)
-    d.mkdir(parents=True, exist_ok=True)
-    try:
-        cases.append(container_case(build_container(sc, fmus, d / f"{name}.fmu"), sc))
-    except BaseException:
-        shutil.rmtree(d, ignore_errors=True)
-        raise
-    return [write_case(c, dest) for c in cases]
+    models = [Path(fmus[n]).stem for n in _SINGLE] + [name]
+    with contextlib.ExitStack() as stack:
+        folders = [stack.enter_context(OutputFolder(model_dir(dest, m), "DEST", force))
+                   for m in models]
+        work = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="pmlm-crosscheck-")))
+        cases = [plant_case(Path(fmus["PMLMPlant"])),
+                 controller_case(Path(fmus["RobustBoundedController"])),
+                 trajectory_case(Path(fmus["Trajectory"])),
+                 disturbance_case(Path(fmus["Disturbance"])),
+                 container_case(build_container(sc, fmus, work / f"{name}.fmu"), sc)]
+        for case, folder in zip(cases, folders):
+            with folder.write() as tmp:
+                _write_files(case, tmp)
+        return [f.target for f in folders]

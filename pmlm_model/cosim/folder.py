@@ -1,0 +1,339 @@
+"""Output folders that are whole or absent, and never hold a user's file.
+
+Every result or export folder pmlm writes (``pmlm run``/``check``/``reference``/
+``compare``, each model folder of ``pmlm crosscheck``) goes through ``OutputFolder``:
+
+- **lock**: ``claim()`` takes an exclusive ``flock`` on ``.<name>.pmlm-lock`` beside the
+  folder (created once, never removed: removing a lock file races) before anything runs;
+  a second process claiming the same folder fails at once (``OutputInUse``).
+- **ownership**: a folder is pmlm's own when it holds the marker ``.pmlm-output`` (first
+  line ``MARKER_FORMAT``, then one line per file pmlm wrote there) and nothing else but
+  those files, as regular files (no symlink); a folder of an older pmlm version (no marker,
+  a summary.json of ours listing every file) counts too, and so does an empty folder. Any
+  other folder, file or symlink at the output path is an ``ForeignOutput`` error naming
+  the first foreign entry, unless ``force``: then that path is replaced as a whole (moved
+  aside, then removed without following any symlink in it).
+- **atomic replace**: ``write()`` gives a fresh temporary folder ``.<name>.pmlm-new-*``
+  beside the target; on success the marker is written, every file fsynced, and the target
+  is exchanged with it in one ``renameat2(RENAME_EXCHANGE)`` (Linux; elsewhere two renames,
+  the old folder kept as ``.<name>.pmlm-old-*`` until the new one is in place, and put
+  back by the next claim if a kill fell in between). An error while writing (a full
+  disk) removes the temporary folder and raises ``OutputWriteError`` naming the path; the
+  previous result is untouched. Leftovers of a killed writer are removed by the next
+  claim of the same folder (under its lock).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import errno
+import json
+import os
+import shutil
+import sys
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+from .errors import ScenarioError
+
+__all__ = ["MARKER", "MARKER_FORMAT", "ForeignOutput", "OutputFolder", "OutputInUse",
+           "OutputWriteError", "foreign_entry"]
+
+#: The marker file of an output folder and the first line it holds.
+MARKER = ".pmlm-output"
+MARKER_FORMAT = "pmlm-model output folder, format 1"
+
+
+class ForeignOutput(ScenarioError):
+    """The output path holds something pmlm did not write (exit 2, nothing ran)."""
+
+    def __init__(self, option: str, target: Path, what: str) -> None:
+        self.source, self.key, self.expected = "command line", option, "a pmlm output folder"
+        ValueError.__init__(self, f"{option} {target}: {what}; nothing was changed (choose "
+                                  f"another folder, or --force to replace {target} as a "
+                                  "whole)")
+
+
+class OutputInUse(ScenarioError):
+    """Another process holds the output folder's lock (exit 2, nothing ran)."""
+
+    def __init__(self, option: str, target: Path, lock: Path, holder: str) -> None:
+        self.source, self.key, self.expected = "command line", option, "a folder not in use"
+        ValueError.__init__(self, f"{option} {target}: being written by another pmlm process "
+                                  f"({holder}holds {lock}); nothing ran, try again when it "
+                                  "has finished")
+
+
+class OutputWriteError(RuntimeError):
+    """Writing the new result failed (a full disk...); the previous result is untouched."""
+
+
+def _read_marker(path: Path) -> set[str] | None:
+    """The files listed by the marker ``path``, or None if it is not a marker of ours."""
+    try:
+        if path.is_symlink() or not path.is_file() or path.stat().st_size > 1 << 20:
+            return None
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError):
+        return None
+    if not lines or lines[0] != MARKER_FORMAT:
+        return None
+    return {ln for ln in lines[1:] if ln}
+
+
+def _legacy_files(folder: Path) -> set[str] | None:
+    """The files of a result folder written before markers existed: its summary.json of
+    ours ("versions" with pmlm_model, "files") lists them."""
+    p = folder / "summary.json"
+    try:
+        if p.is_symlink() or not p.is_file() or p.stat().st_size > 1 << 24:
+            return None
+        data = json.loads(p.read_text(encoding="utf-8"))
+        files = data["files"]
+        if "pmlm_model" not in data["versions"] or not isinstance(files, dict):
+            return None
+        return {str(v) for v in files.values()} | {"summary.json"}
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def foreign_entry(target: Path) -> str | None:
+    """Why ``target`` is not replaceable pmlm output (names the first foreign entry), or
+    None if it is absent, an empty folder or a folder pmlm wrote."""
+    if target.is_symlink():
+        return "it is a symbolic link, not a pmlm output folder"
+    if not target.exists():
+        return None
+    if not target.is_dir():
+        return "it is a file, not a pmlm output folder"
+    listed = _read_marker(target / MARKER)
+    if listed is None:
+        if (target / MARKER).exists() or (target / MARKER).is_symlink():
+            return f"{target / MARKER} is not a marker of this pmlm version"
+        listed = _legacy_files(target)
+    if listed is None:
+        first = next(iter(sorted(os.listdir(target))), None)
+        return None if first is None else (f"{target / first} is not pmlm output (the folder "
+                                           f"has no {MARKER} marker)")
+    listed = listed | {MARKER}
+    for root, dirs, files in os.walk(target):  # never follows symlinks
+        for name in sorted(dirs + files):
+            p = Path(root) / name
+            rel = p.relative_to(target).as_posix()
+            if p.is_symlink():
+                return f"{p} is a symbolic link (never written through)"
+            if name in files and rel not in listed:
+                return f"{p} was not written by pmlm"
+            if name in dirs and not any(f.startswith(rel + "/") for f in listed):
+                return f"{p} was not written by pmlm"
+    return None
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths in one step (Linux renameat2 RENAME_EXCHANGE); False if unsupported."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    if fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def _remove(path: Path) -> None:
+    """Remove a file, a symlink (not its target) or a folder tree (symlinks not followed)."""
+    if path.is_symlink() or not path.is_dir():
+        path.unlink(missing_ok=True)
+    else:
+        shutil.rmtree(path, ignore_errors=True)
+
+
+def _fsync(path: Path, directory: bool = False) -> None:
+    flags = os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0)
+    try:
+        fd = os.open(path, flags)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError as exc:  # a folder fsync is not supported everywhere
+        if not directory:
+            raise exc
+    finally:
+        os.close(fd)
+
+
+def _write_marker(folder: Path, files: list[str]) -> None:
+    (folder / MARKER).write_text("\n".join([MARKER_FORMAT, *files]) + "\n", encoding="utf-8")
+
+
+class OutputFolder:
+    """One output folder: claimed (locked, checked) before the run, replaced whole after.
+
+    ``option`` names the command-line option in messages; ``force`` allows replacing a
+    path that is not pmlm output (as a whole; the lock still holds).
+    """
+
+    def __init__(self, target: str | Path, option: str = "--out", force: bool = False) -> None:
+        self.target = Path(target)
+        self.option, self.force = option, force
+        self.lock_path = self.target.parent / f".{self.target.name}.pmlm-lock"
+        self._fd: int | None = None
+
+    # -- claim ---------------------------------------------------------------------
+
+    def claim(self) -> OutputFolder:
+        """Lock the folder and check it can be replaced (ForeignOutput, OutputInUse, or a
+        ScenarioError for a folder that cannot be written); idempotent."""
+        if self._fd is not None:
+            return self
+        t = self.target
+        try:
+            t.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0)
+                         | getattr(os, "O_CLOEXEC", 0), 0o644)
+        except OSError as exc:
+            raise ScenarioError("command line", self.option, "a writable folder",
+                                f"{exc.filename or t.parent}: {exc.strerror or exc}") from None
+        if not _lock(fd):
+            try:
+                holder = os.pread(fd, 64, 0).decode(errors="replace").strip()
+            except OSError:
+                holder = ""
+            os.close(fd)
+            raise OutputInUse(self.option, t, self.lock_path,
+                              f"pid {holder} " if holder.isdigit() else "")
+        self._fd = fd
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, str(os.getpid()).encode(), 0)
+            self._recover()
+            why = foreign_entry(t)
+            if why is not None and not self.force:
+                raise ForeignOutput(self.option, t, why)
+        except BaseException:
+            self.release()
+            raise
+        return self
+
+    def _leftovers(self, kind: str) -> list[Path]:
+        prefix = f".{self.target.name}.pmlm-{kind}-"
+        try:
+            return sorted(p for p in self.target.parent.iterdir() if p.name.startswith(prefix))
+        except OSError:
+            return []
+
+    def _recover(self) -> None:
+        """Under the lock: put back an old result a kill left aside (two-rename fallback),
+        remove the temporary folders of killed writers."""
+        old = self._leftovers("old")
+        if old and not self.target.exists() and not self.target.is_symlink():
+            os.rename(old[-1], self.target)
+            old = old[:-1]
+        for p in old + self._leftovers("new"):
+            _remove(p)
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # closing drops the flock
+            self._fd = None
+
+    def __enter__(self) -> OutputFolder:
+        return self.claim()
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+    # -- write -----------------------------------------------------------------------
+
+    @contextlib.contextmanager
+    def write(self) -> Iterator[Path]:
+        """A fresh temporary folder to write the new result into; when the block ends
+        without an error it replaces the target (OutputWriteError if writing fails)."""
+        self.claim()
+        t = self.target
+        try:
+            tmp = Path(tempfile.mkdtemp(prefix=f".{t.name}.pmlm-new-", dir=t.parent))
+        except OSError as exc:
+            raise self._write_error(exc, None) from None
+        try:
+            yield tmp
+            self._commit(tmp)
+        except OSError as exc:
+            raise self._write_error(exc, tmp) from None
+        finally:
+            if tmp.exists():
+                _remove(tmp)
+
+    def _write_error(self, exc: OSError, tmp: Path | None) -> OutputWriteError:
+        where = str(self.target)
+        name = exc.filename
+        if tmp is not None and isinstance(name, str) and name.startswith(str(tmp)):
+            where = str(self.target / Path(name).relative_to(tmp))
+        return OutputWriteError(f"cannot write {where}: {exc.strerror or exc}; the previous "
+                                f"content of {self.target} is unchanged")
+
+    def _commit(self, tmp: Path) -> None:
+        files = []
+        for root, _dirs, names in os.walk(tmp):
+            for n in names:
+                p = Path(root) / n
+                files.append(p.relative_to(tmp).as_posix())
+                _fsync(p)
+        _write_marker(tmp, sorted(files))
+        _fsync(tmp / MARKER)
+        for root, dirs, _names in os.walk(tmp):
+            for d in dirs:
+                os.chmod(Path(root) / d, 0o777 & ~_umask())
+        os.chmod(tmp, 0o777 & ~_umask())
+        _fsync(tmp, directory=True)
+        t = self.target
+        why = foreign_entry(t)
+        if why is not None and not self.force:
+            raise OutputWriteError(f"{t} changed during the run ({why}); the new result was "
+                                   "not written and nothing was changed")
+        if not t.exists() and not t.is_symlink():
+            os.rename(tmp, t)
+        elif _exchange(tmp, t):
+            _remove(tmp)  # now the old content
+        else:
+            old = Path(tempfile.mkdtemp(prefix=f".{t.name}.pmlm-old-", dir=t.parent))
+            old.rmdir()  # a free name beside the target, for the old content
+            os.rename(t, old)
+            os.rename(tmp, t)
+            _remove(old)
+        _fsync(t.parent, directory=True)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _lock(fd: int) -> bool:
+    """An exclusive, non-blocking lock on ``fd``; False if another process holds it."""
+    try:
+        import fcntl
+    except ImportError:  # Windows
+        import msvcrt
+
+        try:
+            msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+        except OSError:
+            return False
+        return True
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return False
+    return True
