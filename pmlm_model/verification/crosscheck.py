@@ -481,11 +481,12 @@ def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
         folders = [stack.enter_context(OutputFolder(model_dir(dest, m), "DEST", force))
                    for m in models]
         work = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="pmlm-crosscheck-")))
+        # the user's scenario first: a loop unstable at its step fails in seconds
+        container = container_case(build_container(sc, fmus, work / f"{name}.fmu"), sc)
         cases = [plant_case(Path(fmus["PMLMPlant"])),
                  controller_case(Path(fmus["RobustBoundedController"])),
                  trajectory_case(Path(fmus["Trajectory"])),
-                 disturbance_case(Path(fmus["Disturbance"])),
-                 container_case(build_container(sc, fmus, work / f"{name}.fmu"), sc)]
+                 disturbance_case(Path(fmus["Disturbance"])), container]
         for case, folder in zip(cases, folders):
             with folder.write() as tmp:
                 _write_files(case, tmp)
