@@ -145,6 +145,12 @@ def test_ensure_fmus_builds_only_when_needed(fmus, tmp_path):
     (tmp_path / "Disturbance.fmu").write_bytes(b"not a zip")
     stale = _with_guid(fmus["RobustBoundedController"], "{00000000-0000-0000-0000-000000000000}")
     (tmp_path / "RobustBoundedController.fmu").write_bytes(stale)
+    # a file in a user's folder that is not recognisably ours is never rebuilt over
+    with pytest.raises(build.ForeignFmuError, match="Disturbance.fmu is not an FMU built"):
+        build.ensure_fmus(tmp_path)
+    assert (tmp_path / "Disturbance.fmu").read_bytes() == b"not a zip"
+    assert not (tmp_path / "Trajectory.fmu").exists()
+    (tmp_path / "Disturbance.fmu").unlink()
     before = _file_ids(tmp_path)
     got = build.ensure_fmus(tmp_path)
     for n in ("Trajectory", "Disturbance", "RobustBoundedController"):

@@ -112,6 +112,37 @@ def test_user_file_inside_a_result_folder(tmp_path, capsys) -> None:
     assert tree(out) == old
 
 
+def test_result_of_an_older_version_is_recognised(tmp_path, capsys) -> None:
+    """A result folder written before markers existed (its summary.json of ours lists
+    every file) is replaced; with a file of the user's beside it, it is refused."""
+    out = tmp_path / "q"
+    assert main([*RUN, "--out", str(out), "--stop", "0.05"]) == 0
+    (out / MARKER).unlink()
+    s = json.loads((out / "summary.json").read_text())
+    del s["files"]["marker"]
+    (out / "summary.json").write_text(json.dumps(s))
+    (out / "mine.csv").write_text("1,2\n")
+    assert main([*RUN, "--out", str(out), "--stop", "0.1"]) == 2
+    assert f"{out / 'mine.csv'} was not written by pmlm" in capsys.readouterr().err
+    (out / "mine.csv").unlink()
+    assert main([*RUN, "--out", str(out), "--stop", "0.1"]) == 0
+    assert whole(out)["experiment"]["stop"] == 0.1
+
+
+def test_compare_folder_is_one_output_folder(tmp_path, capsys) -> None:
+    """`pmlm compare` writes one marked folder (cosimulation/, reference/, compare.json);
+    a rerun replaces it whole."""
+    out = tmp_path / "cmp"
+    args = ["compare", QUICKSTART, "--quiet", "--out", str(out), "--stop", "0.05"]
+    assert main(args) == 0
+    assert main(args) == 0
+    listed = set((out / MARKER).read_text().splitlines()[1:])
+    found = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    assert found == listed | {MARKER}
+    assert {"compare.json", "compare.png", "cosimulation/summary.json",
+            "reference/timeseries.csv"} <= listed
+
+
 def test_symlinks_are_never_written_through(tmp_path, capsys) -> None:
     """A symlink junit.xml inside the folder, or the folder itself a symlink: exit 2; with
     --force the link is replaced, the file it points to is untouched."""

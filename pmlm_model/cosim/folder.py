@@ -184,7 +184,7 @@ class OutputFolder:
     """
 
     def __init__(self, target: str | Path, option: str = "--out", force: bool = False) -> None:
-        self.target = Path(target)
+        self.target = Path(os.path.abspath(target))  # "." and "a/.." have a name and parent
         self.option, self.force = option, force
         self.lock_path = self.target.parent / f".{self.target.name}.pmlm-lock"
         self._fd: int | None = None
@@ -197,6 +197,8 @@ class OutputFolder:
         if self._fd is not None:
             return self
         t = self.target
+        if t.parent == t:
+            raise ScenarioError("command line", self.option, "a folder below the root", str(t))
         try:
             t.parent.mkdir(parents=True, exist_ok=True)
             fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0)
@@ -206,7 +208,7 @@ class OutputFolder:
                                 f"{exc.filename or t.parent}: {exc.strerror or exc}") from None
         if not _lock(fd):
             try:
-                holder = os.pread(fd, 64, 0).decode(errors="replace").strip()
+                holder = os.read(fd, 64).decode(errors="replace").strip()
             except OSError:
                 holder = ""
             os.close(fd)
@@ -215,7 +217,8 @@ class OutputFolder:
         self._fd = fd
         try:
             os.ftruncate(fd, 0)
-            os.pwrite(fd, str(os.getpid()).encode(), 0)
+            os.lseek(fd, 0, os.SEEK_SET)
+            os.write(fd, str(os.getpid()).encode())
             self._recover()
             why = foreign_entry(t)
             if why is not None and not self.force:
