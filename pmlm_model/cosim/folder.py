@@ -199,13 +199,22 @@ class OutputFolder:
         t = self.target
         if t.parent == t:
             raise ScenarioError("command line", self.option, "a folder below the root", str(t))
+        for p in (t.parent, *t.parent.parents):
+            if p.exists() or p.is_symlink():
+                if not p.is_dir():
+                    raise ScenarioError("command line", self.option, "a writable folder",
+                                        f"{p} is a file, not a folder")
+                break
         try:
             t.parent.mkdir(parents=True, exist_ok=True)
             fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0)
                          | getattr(os, "O_CLOEXEC", 0), 0o644)
         except OSError as exc:
+            why = exc.strerror or str(exc)
+            if exc.errno == errno.ELOOP:
+                why = "a symbolic link (a lock file is never followed)"
             raise ScenarioError("command line", self.option, "a writable folder",
-                                f"{exc.filename or t.parent}: {exc.strerror or exc}") from None
+                                f"{exc.filename or t.parent}: {why}") from None
         if not _lock(fd):
             try:
                 holder = os.read(fd, 64).decode(errors="replace").strip()
