@@ -432,7 +432,8 @@ def test_full_disk_keeps_the_previous_result(tmp_path) -> None:
     first, full, readonly = json.loads(r.stdout)
     assert first["rc"] == 0 and first["samples"] == first["rows"] == 101
     assert full["rc"] == 1
-    assert "No space left on device" in full["err"] and str(disk / "q") in full["err"]
+    assert "No space left on device" in full["err"]
+    assert f"cannot write {disk / 'q' / 'timeseries.csv'}" in full["err"]
     assert "unexpected" not in full["err"] and "is unchanged" in full["err"]
     assert (full["stop"], full["samples"], full["rows"]) == (0.1, 101, 101)
     assert full["names"] == [".q.pmlm-lock", "q"]

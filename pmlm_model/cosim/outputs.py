@@ -8,8 +8,10 @@ as it is (for work folders of their own).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 from xml.sax.saxutils import quoteattr
@@ -123,16 +125,31 @@ def write_outputs(result: RunResult, out: Path, plots: bool = True,
     out.mkdir(parents=True, exist_ok=True)
     files = {"timeseries": out / "timeseries.csv", "summary": out / "summary.json",
              "junit": out / "junit.xml"}
-    write_csv(result, files["timeseries"])
-    write_junit(result, files["junit"])
+    with _naming(files["timeseries"]):
+        write_csv(result, files["timeseries"])
+    with _naming(files["junit"]):
+        write_junit(result, files["junit"])
     if plots:
-        files.update(plot_run(result, out))
+        with _naming(out / "plots"):
+            files.update(plot_run(result, out))
     data = summary(result)
     data["files"] = {k: p.name for k, p in files.items()}
     if marker:
         data["files"]["marker"] = MARKER
-    write_summary(data, files["summary"])
+    with _naming(files["summary"]):
+        write_summary(data, files["summary"])
     return files
+
+
+@contextlib.contextmanager
+def _naming(path: Path) -> Iterator[None]:
+    """An OSError without a file name (a write() on a full disk) gets ``path``."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename is None:
+            exc.filename = str(path)
+        raise
 
 
 def write_result(result: RunResult, folder: OutputFolder, plots: bool = True) -> dict[str, Path]:
