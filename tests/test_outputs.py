@@ -83,8 +83,9 @@ def test_foreign_folder_is_refused_unless_force(tmp_path, capsys) -> None:
     (out / "timeseries.csv").write_text("my,data\n1,2\n")
     before = tree(out)
     assert main([*RUN, "--out", str(out), "--stop", "0.05"]) == 2
-    err = capsys.readouterr().err
-    assert "is not pmlm output" in err and str(out) in err and "--force" in err
+    std = capsys.readouterr()
+    assert "is not pmlm output" in std.err and str(out) in std.err and "--force" in std.err
+    assert "quickstart" not in std.out  # refused before the run
     assert tree(out) == before
     assert main([*RUN, "--out", str(out), "--stop", "0.05", "--force"]) == 0
     whole(out)
