@@ -225,7 +225,7 @@ def test_broken_check_of_a_stopped_run_still_fails(tmp_path, capsys) -> None:
 _SLOW_DRIVER = """
 import sys, time
 from pathlib import Path
-import pmlm_model.cosim.run as run
+import pmlm_model.cosim.checked as run
 go, orig = Path(sys.argv[1]), run.run_checked
 def held(*a, **k):
     while not go.exists():
@@ -339,7 +339,7 @@ def state():
 
 
 import fmpy.fmi2  # noqa: F401  (warm: what every child would import again)
-import pmlm_model.cosim.run  # noqa: F401
+import pmlm_model.cosim.checked  # noqa: F401
 from pmlm_model.fmus.builder import ensure_fmus
 ensure_fmus()
 def left():

@@ -35,9 +35,9 @@ def _run(args: argparse.Namespace, plots: bool) -> int:
 
 
 def _run_locked(args: argparse.Namespace, plots: bool, stack: contextlib.ExitStack) -> int:
+    from ..cosim.checked import run_checked
     from ..cosim.outputs import write_result
     from ..cosim.results import message_lines, verdict_line
-    from ..cosim.run import run_checked
     from ..fmus.builder import ensure_fmus
 
     try:
@@ -135,9 +135,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     import numpy as np
 
+    from ..cosim.checked import compare
     from ..cosim.outputs import write_outputs
     from ..cosim.plots import plot_compare
-    from ..cosim.run import compare
 
     try:
         sc = load_one(args)
