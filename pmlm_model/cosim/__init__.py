@@ -17,6 +17,7 @@ and the helpers errors.py, catalog.py, validate.py, interrupt.py, fmu_file.py):
     master.py        a run (run_scenario)
     reference.py     the scenario on the monolithic reference (analysis/monolithic.py)
     checked.py       a run with every check, the reference comparison included
+    folder.py        output folders that are whole or absent, never a user's file
     plots.py,        the result folder
     outputs.py
 
