@@ -307,7 +307,7 @@ def render(data: dict[str, Any]) -> str:
             "",
             data["stability_study"].rstrip(),
             "",
-            "h_stable is a safe estimate (the measured limit is 1.2-3.5 times larger) and it "
+            "h_stable is a safe estimate (the measured limit is 1.2-3.2 times larger) and it "
             "tightens as the peak approaches the bound, where the derivative gain in y grows "
             "like (1 + x^2). Of the gaps tried, a digital controller at the paper's gains "
             "without a voltage limit holds a trajectory peaking 5 mm from the bound at 10 kHz "
