@@ -73,9 +73,12 @@ def venv(dist, tmp_path_factory) -> Path:
                    timeout=120)
     py = d / "bin" / "python"
     wheel = next(dist.glob("*.whl"))
+    # not the checkout on PYTHONPATH: its pmlm_model.egg-info (the sdist build writes it)
+    # would pass for an installed pmlm-model and pip would not install the wheel
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     r = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "--quiet",
                         "--no-deps", "--no-index", str(wheel)],
-                       capture_output=True, text=True, timeout=300)
+                       capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 0, r.stderr[-3000:]
     site = Path(subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()"
                                 "['purelib'])"], capture_output=True, text=True,
