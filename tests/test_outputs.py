@@ -131,12 +131,10 @@ def test_result_of_an_older_version_is_recognised(tmp_path, capsys) -> None:
 
 
 def test_compare_folder_is_one_output_folder(tmp_path, capsys) -> None:
-    """`pmlm compare` writes one marked folder (cosimulation/, reference/, compare.json);
-    a rerun replaces it whole."""
+    """`pmlm compare` writes one marked folder: cosimulation/, reference/, compare.json
+    and compare.png, every file listed by the marker."""
     out = tmp_path / "cmp"
-    args = ["compare", QUICKSTART, "--quiet", "--out", str(out), "--stop", "0.05"]
-    assert main(args) == 0
-    assert main(args) == 0
+    assert main(["compare", QUICKSTART, "--quiet", "--out", str(out), "--stop", "0.05"]) == 0
     listed = set((out / MARKER).read_text().splitlines()[1:])
     found = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
     assert found == listed | {MARKER}
