@@ -303,6 +303,19 @@ def test_corrupt_fmu_files_are_refused_not_crashed_on(tmp_path, fmus) -> None:
 
 # -- signals: a run stops cleanly and keeps its results ----------------------------------
 
+def _wait_for_cpu(p: subprocess.Popen, seconds: float, timeout: float = 300.0) -> None:
+    """Wait until ``p`` has used ``seconds`` of CPU time: a point in its work that does not
+    depend on how loaded the machine is (a fixed sleep does)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and p.poll() is None:
+        fields = Path(f"/proc/{p.pid}/stat").read_text().rpartition(")")[2].split()
+        if (int(fields[11]) + int(fields[12])) / tick >= seconds:  # utime + stime
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"the run did not reach {seconds} s of CPU time (exit {p.poll()})")
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_stops_the_run_and_keeps_the_results(sig, tmp_path, fmu_dir) -> None:
     out = tmp_path / "out"
@@ -311,7 +324,7 @@ def test_a_signal_stops_the_run_and_keeps_the_results(sig, tmp_path, fmu_dir) ->
          str(SCENARIOS / "paper_sim_sine_unconstrained.toml"), "--out", str(out),
          "--fmu-dir", fmu_dir, "--quiet", "--no-plots"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(6.0)  # past start-up, into the 250,000 steps
+    _wait_for_cpu(p, 4.0)  # past start-up (imports, FMU loading), into the 250,000 steps
     p.send_signal(sig)
     stdout, stderr = p.communicate(timeout=120)
     assert p.returncode == 1, (stdout, stderr)
