@@ -12,28 +12,34 @@ state: everything below is a constant, a function or a class.
 
 The FMI 2.0 boundary, within what pythonfmu 0.7.0 allows (see docs/fmus.md,
 "Errors"): its wrapper maps ``do_step`` returning False to fmi2Discard and a
-Python exception in any callback to fmi2Fatal, after which it has released the
-Python instance; the patched wrapper these FMUs carry on linux64
-(pmlm_model/fmus/native) returns fmi2Error instead and keeps the instance usable.
-Every other call returns fmi2OK. So no callback here ever raises, except
-deserialising bytes that are not an FMU state at all (fmi2Error on linux64,
-fmi2Fatal with pythonfmu's own win64 binary). Every fault is logged with
-status fmi2Error (category ``logStatusError``) in a message naming the model,
-instance, time, variable and value, and the fault is refused:
+Python exception in any callback to fmi2Error with the patched wrapper these FMUs
+carry on linux64 (pmlm_model/fmus/native: the instance stays usable, so FMI 2.0's
+recovery by fmi2SetFMUstate, fmi2Reset or fmi2FreeInstance works), to fmi2Fatal
+with pythonfmu's own binary (win64: the instance is released and unusable).
+Every fault is first logged with status fmi2Error (category ``logStatusError``)
+in a message naming the model, instance, time, variable and value. A call that
+can never succeed raises ``FmiError`` after logging (fmi2Error); only a doStep
+that a shorter step may still complete returns fmi2Discard (the master's
+adaptive retry, docs/design.md "Co-simulation algorithms"):
 
 - a non-finite input or parameter value, or one outside the table's min/max:
-  the previous value is kept and every doStep returns fmi2Discard until it is
-  corrected; likewise an invalid parameter set, found by the core at
-  exitInitializationMode;
+  the setter logs it and keeps the previous value (fmi2OK: pythonfmu's setters
+  cannot fail selectively); exitInitializationMode and every doStep return
+  fmi2Error until it is corrected; likewise an invalid parameter set, found by
+  the core at exitInitializationMode (which returns fmi2Error);
 - a call the FMU cannot honour (a fixed parameter or an output set after
   initialisation, an unknown value reference, an FMU state of another model or
-  build): nothing changes and the next doStep returns fmi2Discard;
+  build): nothing changes and the next doStep returns fmi2Error;
 - a doStep before exitInitializationMode, after terminate, with a step size
   that is not finite and > 0, or from a communication point that is not the
-  FMU's current time: fmi2Discard, nothing moves;
-- an output that cannot be computed (an exception in the core, or a non-finite
-  value): outputs keep their last finite values (never NaN) and doStep returns
-  fmi2Discard until the outputs can be computed again.
+  FMU's current time: fmi2Error, nothing moves;
+- m(t) <= 0 within the step, or an output that cannot be computed (an
+  exception in the core, or a non-finite value): fmi2Error, the outputs keep
+  their last finite values (never NaN);
+- a doStep that a shorter step may complete (``_shorter_step_may_succeed``: the
+  controller's measured y outside (y_min, y_max) after a trial step that left
+  the bound, the plant's integrator giving up over a long step): fmi2Discard,
+  nothing moves.
 """
 
 from __future__ import annotations
@@ -69,6 +75,19 @@ _INF = math.inf
 
 class SlaveFailure(core.PMLMError):
     """A failure found by the FMU wrapper itself (non-finite input or result)."""
+
+
+class ShorterStep(SlaveFailure):
+    """A doStep failure that a shorter communication step may avoid (fmi2Discard)."""
+
+
+class FmiError(Exception):
+    """Raised from an FMI callback once its reason is logged: the call returns fmi2Error
+    (pythonfmu's own binary: fmi2Fatal). Its repr, which the wrapper logs after the
+    reason, is short: the reason itself is the message logged just before."""
+
+    def __repr__(self) -> str:
+        return f"{self.args[0]} (the reason is the error message logged before this one)"
 
 
 def _finite_real(name: str, value: float) -> float:
@@ -138,6 +157,7 @@ class Fmi2Slave(_PythonFmuSlave):
         #: the outputs at the current point (None: none computed; an entry None: not yet)
         self._vals: list | None = None
         self._out_error: str | None = None  # why an output at this point failed
+        self._out_retry = False  # that failure may pass with a shorter step (fmi2Discard)
         #: input name -> the outputs (indices) that depend on it directly (the table's depends)
         self._affects = {v.name: tuple(j for j, o in enumerate(outs) if v.name in o.depends)
                          for v in self.VARIABLES if v.causality == INPUT}
@@ -294,19 +314,23 @@ class Fmi2Slave(_PythonFmuSlave):
         if vals is None:
             vals = self._vals = self._fresh_outputs()
             self._out_error = None
+            self._out_retry = False
         if vals[i] is not None:
             return vals[i]
         try:
             new = self._compute_all() if self.GROUPED_OUTPUTS else None
             x = new[i] if new is not None else self._compute_one(i)
         except core.PMLMError as exc:
+            self._out_retry = self._shorter_step_may_succeed(exc)
             return self._fail_output(vals, i, str(exc))
         except Exception as exc:  # noqa: BLE001 - never let pythonfmu see an exception
+            self._out_retry = False
             return self._fail_output(
                 vals, i, f"computing output {self._out_names[i]} failed: {exc!r}")
         last = self._last
         if new is None:  # one output
             if self._out_real[i] and not math.isfinite(x):
+                self._out_retry = False
                 self._out_error = self._error(
                     f"output {self._out_names[i]} = {x!r} is not a finite number")
                 x = last[i]
@@ -326,6 +350,7 @@ class Fmi2Slave(_PythonFmuSlave):
                 last[j] = x
             vals[j] = x
         if bad is not None:
+            self._out_retry = False
             self._out_error = self._error(bad)
         return vals[i]
 
@@ -348,6 +373,12 @@ class Fmi2Slave(_PythonFmuSlave):
         self.log(msg, Fmi2Status.error, "logStatusError")
         self._last_error = msg
         return msg
+
+    def _fail(self, what: object, call: str = "doStep") -> None:
+        """Log ``what`` as an fmi2Error message and raise FmiError: ``call`` returns
+        fmi2Error."""
+        self._error(what)
+        raise FmiError(f"{self.modelName} '{self.instance_name}': {call} failed") from None
 
     def _refuse(self, what: str) -> None:
         """Log a refused call; the next doStep returns fmi2Discard."""
@@ -428,6 +459,12 @@ class Fmi2Slave(_PythonFmuSlave):
 
     # -- hooks for subclasses ----------------------------------------------------
 
+    def _shorter_step_may_succeed(self, exc: Exception) -> bool:
+        """True if the failure ``exc`` of a doStep or of an output may pass with a shorter
+        communication step from the same state (doStep returns fmi2Discard), False if no
+        step can succeed (fmi2Error)."""
+        return isinstance(exc, ShorterStep)
+
     def _invalidate(self) -> None:
         """A parameter changed: drop the parameter object (rebuilt on next use)."""
         self._po = None
@@ -491,6 +528,9 @@ class Fmi2Slave(_PythonFmuSlave):
         except Exception as exc:  # noqa: BLE001 - never let pythonfmu see an exception
             self._init_error = self._error(f"initialisation failed: {exc!r}")
         self._set_mode(STEP)
+        if self._init_error is not None or self._bad:
+            raise FmiError(f"{self.modelName} '{self.instance_name}': exitInitializationMode "
+                           "failed")
 
     def terminate(self):
         self._set_mode(TERMINATED)
@@ -501,7 +541,8 @@ class Fmi2Slave(_PythonFmuSlave):
         self._initialized = mode in (STEP, TERMINATED) and self._init_error is None
 
     def _step_refusal(self, t: float, h: float) -> str | None:
-        """Why this doStep cannot run (None: it can)."""
+        """Why this doStep cannot run (None: it can); ``_out_retry`` says whether a
+        shorter step may (an output failure only)."""
         if self._mode != STEP:
             return ("doStep called before exitInitializationMode" if self._mode != TERMINATED
                     else "doStep called after terminate")
@@ -529,17 +570,20 @@ class Fmi2Slave(_PythonFmuSlave):
                 and abs(t - now) <= TIME_TOLERANCE * max(1.0, abs(now))):
             refusal = self._step_refusal(t, h)  # the slow path: find out why
             if refusal is not None:
-                self._error(f"doStep({t!r}, {h!r}) refused: {refusal}")
-                return False
+                if refusal is self._out_error and self._out_retry:
+                    self._error(f"doStep({t!r}, {h!r}) discarded: {refusal}")
+                    return False
+                self._fail(f"doStep({t!r}, {h!r}) refused: {refusal}")
         self._t = t
         try:
             self._step(t, h)
         except core.PMLMError as exc:
-            self._error(exc)
-            return False
+            if self._shorter_step_may_succeed(exc):
+                self._error(f"doStep({t!r}, {h!r}) discarded: {exc}")
+                return False
+            self._fail(exc)
         except Exception as exc:  # noqa: BLE001 - never let pythonfmu see an exception
-            self._error(f"doStep failed: {exc!r}")
-            return False
+            self._fail(f"doStep failed: {exc!r}")
         self._t = t + h
         if self.TIME_DEPENDENT_OUTPUTS:
             self._vals = self._out_error = None
@@ -565,7 +609,8 @@ class Fmi2Slave(_PythonFmuSlave):
             "init_error": self._init_error,
             "extra": self._extra_state(),
             "_po": self._po,
-            "_out": (None if self._vals is None else list(self._vals), self._out_error),
+            "_out": (None if self._vals is None else list(self._vals), self._out_error,
+                     self._out_retry),
         }
 
     def _state_problem(self, state) -> str | None:
@@ -597,7 +642,7 @@ class Fmi2Slave(_PythonFmuSlave):
             self._set_mode(state["mode"])
             self._last_error = None
             self._po = state["_po"]
-            vals, self._out_error = state["_out"]
+            vals, self._out_error, self._out_retry = state["_out"]
             self._vals = None if vals is None else list(vals)
             self._restore(state["extra"])
             return
@@ -606,7 +651,7 @@ class Fmi2Slave(_PythonFmuSlave):
             self._refuse(f"fmi2SetFMUstate refused, the state is unchanged: {problem}")
             return
         saved = (self._t, self._mode, self._val, self._bad, self._init_error, self._po,
-                 self._vals, self._out_error)
+                 self._vals, self._out_error, self._out_retry)
         saved_extra = self._extra_state()
         try:
             self._t = float(state["t"])
@@ -617,15 +662,16 @@ class Fmi2Slave(_PythonFmuSlave):
             self._last_error = None
             if isinstance(state.get("_out"), tuple):
                 self._po = state["_po"]
-                vals, self._out_error = state["_out"]
+                vals, self._out_error, self._out_retry = state["_out"]
                 self._vals = None if vals is None else list(vals)
             else:
                 self._po = None
                 self._vals = self._out_error = None
+                self._out_retry = False
             self._restore(state["extra"])
         except Exception as exc:  # noqa: BLE001 - never let pythonfmu see an exception
             (self._t, mode, self._val, self._bad, self._init_error, self._po, self._vals,
-             self._out_error) = saved
+             self._out_error, self._out_retry) = saved
             self._set_mode(mode)
             self._restore(saved_extra)
             self._refuse(f"fmi2SetFMUstate refused, the state is unchanged: {exc!r}")

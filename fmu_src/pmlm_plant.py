@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import fields
 
-from fmu_support import Fmi2Slave, SlaveFailure
+from fmu_support import Fmi2Slave, ShorterStep
 
 from pmlm_model import core
 from pmlm_model.interfaces import plant as interface
@@ -56,6 +56,11 @@ class PMLMPlant(Fmi2Slave):
             raise core.ParameterError("integrator", v["integrator"], "0 (RK4) or 1 (RODAS3)")
         return p
 
+    def _shorter_step_may_succeed(self, exc: Exception) -> bool:
+        """The integrator gave up over this step (too many sub-steps, a non-finite state):
+        a shorter communication step may pass. m(t) <= 0 or a bad parameter: no step can."""
+        return isinstance(exc, (ShorterStep, core.IntegrationError))
+
     def _state(self) -> tuple[float, float]:
         if not self._initialized:
             return self._val["y0"], self._val["y_dot0"]
@@ -83,7 +88,7 @@ class PMLMPlant(Fmi2Slave):
             new, stats, name = core.integrate(p, start, v["v"], v["F_ext"], h, v["h_int"]), None, \
                 "RK4"
         if not (math.isfinite(new.y) and math.isfinite(new.y_dot)):
-            raise SlaveFailure(
+            raise ShorterStep(
                 f"the {name} integration over [{t!r}, {t + h!r}] s gave a non-finite state "
                 f"(y = {new.y!r} m, y_dot = {new.y_dot!r} m/s); reduce h_int"
             )

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import fields
 
-from fmu_support import Fmi2Slave, SlaveFailure
+from fmu_support import Fmi2Slave, ShorterStep, SlaveFailure
 
 from pmlm_model import core
 from pmlm_model.interfaces import controller as interface
@@ -39,6 +39,12 @@ class RobustBoundedController(Fmi2Slave):
             constrained=bool(v["constrained"]),
         )
 
+    def _shorter_step_may_succeed(self, exc: Exception) -> bool:
+        """The measured y outside (y_min, y_max): a trial step that left the bound, which a
+        shorter step from the saved state may not. Anything else: no step can succeed."""
+        return isinstance(exc, ShorterStep) or (isinstance(exc, core.BoundError)
+                                                 and exc.name == "y")
+
     def _compute_all(self):
         v = self._val
         out = core.control(self._params(), v["y"], v["y_dot"], v["y_ref"], v["y_ref_dot"],
@@ -52,7 +58,8 @@ class RobustBoundedController(Fmi2Slave):
     def _step(self, t, h):
         h_stable = self._output_now(_H_STABLE)
         if self._out_error is not None:
-            raise SlaveFailure(f"the outputs cannot be computed: {self._out_error}")
+            raise (ShorterStep if self._out_retry else SlaveFailure)(
+                f"the outputs cannot be computed: {self._out_error}")
         if h > h_stable:
             if not getattr(self, "_above", False):
                 self._above = True

@@ -17,6 +17,8 @@ from fmpy.fmi2 import (
 )
 
 _EXTRACTED: dict = {}
+#: How the patched wrapper starts the message it adds when a callback raised (fmi2Error).
+WRAPPER_ECHO = "Python exception in "
 
 
 def unpack(path):
@@ -61,8 +63,10 @@ class Slave:
         for k, v in (params or {}).items():
             self.set(k, v)
 
-    def init(self):
-        self.fmu.exitInitializationMode()
+    def init(self, status=0):
+        """fmi2ExitInitializationMode; its status must be ``status`` (3: fmi2Error)."""
+        got = self.raw("fmi2ExitInitializationMode")
+        assert got == status, (got, self.messages)
         return self
 
     def set(self, name, value):
@@ -143,8 +147,13 @@ class Slave:
             self.fmu.freeFMUstate(state)
 
     def errors(self):
-        """The messages logged with status fmi2Error."""
-        return [m[2] for m in self.messages if m[0] == 3]
+        """The messages the FMU logged with status fmi2Error (without the wrapper's echo of
+        the FmiError raised after each of them)."""
+        return [m[2] for m in self.messages if m[0] == 3 and not m[2].startswith(WRAPPER_ECHO)]
+
+    def echoes(self):
+        """The wrapper's messages for a callback that raised (each call returned fmi2Error)."""
+        return [m[2] for m in self.messages if m[2].startswith(WRAPPER_ECHO)]
 
     def close(self):
         try:

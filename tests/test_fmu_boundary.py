@@ -2,9 +2,10 @@
 
 Each test asserts the fmi2Status a call returns, that the logged fmi2Error message
 names the variable (or argument) at fault, and that the FMU state did not move
-(its serialisation is byte-identical before and after). pythonfmu 0.7.0 returns
-fmi2OK from every setter and from fmi2SetFMUstate, so a refused set is signalled
-by a logged error plus fmi2Discard on the next doStep (docs/fmus.md, "Errors").
+(its serialisation is byte-identical before and after). The setters and
+fmi2SetFMUstate return fmi2OK (pythonfmu's setters cannot fail one value of a
+batch), so a refused set is signalled by a logged error plus fmi2Error on the next
+doStep (docs/fmus.md, "Errors"); fmi2Discard only for a step a shorter one may pass.
 What destroys the instance (fmi2Fatal) runs in a subprocess.
 """
 
@@ -51,10 +52,10 @@ def _stepped(fmus, name, params=None, steps=2, h=1e-3):
 
 
 def _refused_step(s, h=1e-3):
-    """doStep is refused (fmi2Discard), logs an error, and nothing moves."""
+    """doStep is refused (fmi2Error), logs an error, and nothing moves."""
     before, outs = s.state_bytes(), _outputs(s)
     n = len(s.errors())
-    assert s.raw_step(s.t, h) == DISCARD
+    assert s.raw_step(s.t, h) == ERROR
     assert len(s.errors()) == n + 1 and "doStep(" in s.errors()[-1]
     assert s.state_bytes() == before and _outputs(s) == outs
     return s.errors()[-1]
@@ -67,7 +68,7 @@ def _refused_step(s, h=1e-3):
 def test_do_step_before_exit_initialization_is_refused(fmus, name):
     s = Slave(fmus[name])  # in initialisation mode
     try:
-        assert s.raw_step(0.0, 1e-3) == DISCARD
+        assert s.raw_step(0.0, 1e-3) == ERROR
         (msg,) = s.errors()
         assert "before exitInitializationMode" in msg and name in msg
         s.init()
@@ -98,7 +99,7 @@ def test_communication_point_other_than_the_fmu_time_is_refused(fmus, name, delt
     try:
         before = s.state_bytes()
         t_bad = s.t + delta
-        assert s.raw_step(t_bad, 1e-3) == DISCARD
+        assert s.raw_step(t_bad, 1e-3) == ERROR
         assert f"currentCommunicationPoint = {t_bad!r} s is not the FMU's current time" in \
             s.errors()[-1]
         assert s.state_bytes() == before
@@ -215,9 +216,9 @@ def test_parameter_outside_its_declared_range_is_refused(fmus, target, data):
         (msg,) = s.errors()
         assert f"parameter {var.name} = {bad!r}" in msg
         assert s.get(var.name) == var.start  # refused: the default stays
-        s.init()
+        s.init(status=ERROR)  # exitInitializationMode says so at once
         assert f"parameter {var.name} = {bad!r}" in _refused_step(s)
-        assert s.raw_step(s.t, 1e-3) == DISCARD  # until corrected
+        assert s.raw_step(s.t, 1e-3) == ERROR  # until corrected
     finally:
         s.close()
 
@@ -234,7 +235,7 @@ def test_huge_input_either_steps_or_is_refused_without_moving(fmus, v):
             if st_ == OK:
                 s.t += 0.05
             else:
-                assert st_ == DISCARD and s.errors()
+                assert st_ in (DISCARD, ERROR) and s.errors()
                 assert s.state_bytes() == before
             assert all(math.isfinite(x) for x in _outputs(s))
     finally:

@@ -1,10 +1,10 @@
 """Bad inputs and parameters: a clean logged message, an error status, no NaN, no crash.
 
-pythonfmu 0.7.0 cannot return fmi2Error from a Python setter or getter (only the
-patched wrapper of pmlm_model/fmus/native turns an exception into fmi2Error; pythonfmu's
-own gives fmi2Fatal and releases the instance). So the FMUs never raise: the message
-is logged with status fmi2Error, the bad value is refused, and doStep returns
-fmi2Discard until it is corrected.
+The setters return fmi2OK (pythonfmu's cannot fail one value of a batch): the
+message is logged with status fmi2Error and the bad value is refused; then
+exitInitializationMode and doStep return fmi2Error until it is corrected (the
+patched wrapper of pmlm_model/fmus/native turns the FMU's FmiError into fmi2Error
+and keeps the instance usable). fmi2Discard only where a shorter step may pass.
 Every test here frees its instances, so a crash would show.
 """
 
@@ -13,13 +13,15 @@ from __future__ import annotations
 import math
 
 import pytest
-from fmu_util import Slave
+from fmu_util import WRAPPER_ECHO, Slave
 
 FMI_ERROR, FMI_DISCARD = 3, 2
 
 
 def _error_messages(s):
-    return [m for m in s.messages if m[0] == FMI_ERROR and m[1] == "logStatusError"]
+    """The FMU's own error messages (not the wrapper's echo after each fmi2Error)."""
+    return [m for m in s.messages if m[0] == FMI_ERROR and m[1] == "logStatusError"
+            and not m[2].startswith(WRAPPER_ECHO)]
 
 
 @pytest.mark.parametrize("fmu,var", [
@@ -37,7 +39,7 @@ def test_non_finite_input(fmus, fmu, var, bad):
         # the bad value was not taken, outputs stay finite, doStep is refused
         assert s.get(var) == 0.0
         assert all(math.isfinite(s.get(u.variable.name)) for u in s.md.outputs)
-        assert s.status_step(1e-3) == FMI_DISCARD
+        assert s.status_step(1e-3) == FMI_ERROR
         assert f"input {var} = {bad!r}" in _error_messages(s)[-1][2]
         s.set(var, 0.001)  # corrected: runs again
         assert s.status_step(1e-3) == 0
@@ -63,12 +65,12 @@ def test_invalid_parameter(fmus, fmu, params, text):
     try:
         for k, v in params.items():
             s.set(k, v)
-        s.init()
+        s.init(status=FMI_ERROR)
         msgs = _error_messages(s)
         assert len(msgs) == 1 and text in msgs[0][2], s.messages
         assert all(math.isfinite(s.get(u.variable.name)) for u in s.md.outputs
                    if u.variable.type == "Real")
-        assert s.status_step(1e-3) == FMI_DISCARD
+        assert s.status_step(1e-3) == FMI_ERROR
         assert text in _error_messages(s)[-1][2]
     finally:
         s.close()
@@ -80,7 +82,9 @@ def test_mass_turning_negative_during_a_run(fmus):
         s.set("v", 3.0)
         for _ in range(100):
             y_before = s.get("y")
-            if s.status_step(0.05) == FMI_DISCARD:
+            status = s.status_step(0.05)
+            if status != 0:
+                assert status == FMI_ERROR  # no shorter step gets past m(t) <= 0
                 break
         else:
             pytest.fail("m(t) never turned negative")
@@ -99,14 +103,14 @@ def test_constrained_controller_outside_the_bounds(fmus):
         v_ok = s.get("v")
         s.set("y", 0.2)
         assert s.get("v") == v_ok and s.get("x") == 0.0  # last finite values, never NaN
-        assert s.status_step(1e-4) == FMI_DISCARD
+        assert s.status_step(1e-4) == FMI_DISCARD  # a trial step that left the bound
         msgs = _error_messages(s)
         assert len(msgs) == 2  # one for the reads (not repeated), one for doStep
         assert all("y = 0.2 m is outside the open interval (y_min, y_max)" in m[2] for m in msgs)
         s.set("y", 0.05)  # recovers
         assert math.isfinite(s.get("v")) and s.status_step(1e-4) == 0
         s.set("y_ref", -0.101)
-        assert s.status_step(1e-4) == FMI_DISCARD
+        assert s.status_step(1e-4) == FMI_ERROR  # the reference outside: no step helps
         assert "y_ref = -0.101 m is outside" in _error_messages(s)[-1][2]
     finally:
         s.close()
@@ -126,7 +130,7 @@ def test_overflowing_plant_is_an_error_not_a_nan(fmus):
     try:
         s.set("v", 1e308)
         statuses = [s.status_step(0.5) for _ in range(5)]
-        assert FMI_DISCARD in statuses
+        assert FMI_DISCARD in statuses  # the integrator gave up: a shorter step may pass
         msg = _error_messages(s)[-1][2]
         assert any(words in msg for words in ("non-finite state", "doStep failed",
                                               "the plant sub-step fell below"))
