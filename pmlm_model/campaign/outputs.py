@@ -72,14 +72,17 @@ def most_influential(corr: dict[str, float | None]) -> str | None:
 def campaign_summary(sc: Scenario, spec: CampaignSpec, rows: list[dict[str, Any]],
                      params: list[str], seed: int, workers: int, scheduler: str | None,
                      wall: float) -> dict[str, Any]:
-    """The content of campaign.json."""
+    """The content of campaign.json: over ``rows``, the finished samples (``samples`` is
+    their number n; a row's ``sample`` column is its index in the campaign's draw)."""
     margins = np.array([r["margin"] for r in rows], dtype=float)
-    violations = [i for i, r in enumerate(rows) if math.isfinite(r["margin"]) and r["margin"] <= 0]
+    ids = [r.get("sample", i) for i, r in enumerate(rows)]
+    violations = [ids[i] for i, r in enumerate(rows)
+                  if math.isfinite(r["margin"]) and r["margin"] <= 0]
     failed = [i for i, r in enumerate(rows) if not r["completed"]]
     worst = None
     if np.any(np.isfinite(margins)):
         i = int(np.nanargmin(margins))
-        worst = {"margin": float(margins[i]), "sample": i,
+        worst = {"margin": float(margins[i]), "sample": ids[i],
                  "parameters": {p: rows[i][p] for p in params}, "error": rows[i]["error"]}
     corr = rank_correlations(rows, params)
     top = most_influential(corr)
@@ -97,7 +100,7 @@ def campaign_summary(sc: Scenario, spec: CampaignSpec, rows: list[dict[str, Any]
         "passed": sum(bool(r["passed"]) for r in rows),
         "violations": len(violations), "violating_samples": violations,
         "failed": len(failed),
-        "failures": [{"sample": i, "error": rows[i]["error"]} for i in failed],
+        "failures": [{"sample": ids[i], "error": rows[i]["error"]} for i in failed],
         "worst_margin": worst,
         "quantiles": {k: _quantiles(np.array([r[k] for r in rows], dtype=float))
                       for k in ("y_max", "y_min", "margin", "maxe", "rmse", "ultimate_e",

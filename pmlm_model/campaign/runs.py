@@ -5,51 +5,125 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import os
 import time
+from collections.abc import Iterable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from ..cosim.errors import ScenarioError
 from ..cosim.scenario import Scenario
+from .journal import SampleJournal
 from .outputs import _json, campaign_summary, plot_campaign, plot_sweep, write_table
-from .spec import CampaignSpec, _settle_time, deviations, draw_samples, flatten, to_sets
-from .tasks import RESULT_KEYS, execute
+from .spec import (
+    CampaignSpec,
+    _settle_time,
+    deviations,
+    draw_sample,
+    flatten,
+    iter_samples,
+    to_sets,
+)
+from .tasks import RESULT_KEYS, execute, stream
 
 
 def _paths(fmus: dict[str, Path]) -> dict[str, str]:
     return {k: str(Path(p).resolve()) for k, p in fmus.items()}
 
 
+def write_json(path: Path, data: Any) -> None:
+    """A JSON file replaced in one rename (never half written)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with tmp.open("w", encoding="utf-8") as fh:
+        fh.write(json.dumps(data, indent=2) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def read_invocation(out: Path) -> dict[str, Any]:
+    """What ``pmlm campaign`` recorded in OUT/campaign.json to continue it (ValueError)."""
+    path = out / "campaign.json"
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not a campaign's campaign.json ({exc})") from None
+    inv = data.get("invocation") if isinstance(data, dict) else None
+    if not isinstance(inv, dict) or not isinstance(inv.get("scenario"), str):
+        raise ValueError(f"{path}: records no campaign invocation to continue")
+    return inv
+
+
 def run_campaign(sc: Scenario, spec: CampaignSpec, samples: int, seed: int,
                  fmus: dict[str, Path], out: Path, workers: int = 2,
                  scheduler: str | None = None, progress: bool = False,
-                 plots: bool = True) -> dict[str, Any]:
+                 plots: bool = True, resume: bool = False,
+                 invocation: dict[str, Any] | None = None) -> dict[str, Any]:
     """Draw ``samples`` samples of ``spec`` (``sc`` already windowed by
-    ``campaign_scenario``), run them, write samples.csv, campaign.json and the plots
-    into ``out``; returns the summary (campaign.json's content)."""
-    drawn = draw_samples(sc, spec, samples, seed)
-    return run_drawn(sc, spec, drawn, seed, fmus, out, workers, scheduler, progress, plots)[0]
+    ``campaign_scenario``), run them, write samples.csv (row by row, as they finish),
+    campaign.json and the plots into ``out``; returns the summary (campaign.json's
+    content). ``resume``: keep the rows of out/samples.csv and run the others.
+
+    A stop request (SIGINT/SIGTERM) ends it after the samples finished by then:
+    their rows are kept, the summary covers them only (``interrupted``: true,
+    ``samples`` of ``samples_requested``), no plots.
+    """
+    draws = itertools.islice(enumerate(iter_samples(sc, spec, seed)), samples)
+    return run_drawn(sc, spec, draws, seed, fmus, out, workers, scheduler, progress, plots,
+                     total=samples, resume=resume, invocation=invocation)[0]
 
 
-def run_drawn(sc: Scenario, spec: CampaignSpec, drawn: list[dict[str, Any]], seed: int,
+def _header(sc: Scenario, spec: CampaignSpec, seed: int) -> list[str]:
+    first = draw_sample(sc, spec, seed, 0)
+    return ["sample", *flatten(first), *deviations(first, sc, spec), *RESULT_KEYS]
+
+
+def run_drawn(sc: Scenario, spec: CampaignSpec, drawn: Iterable, seed: int,
               fmus: dict[str, Path], out: Path, workers: int = 2,
               scheduler: str | None = None, progress: bool = False,
-              plots: bool = True) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Run already drawn samples (``pmlm campaign --versus`` runs one draw on two
-    scenarios); write samples.csv, campaign.json and the plots; (summary, rows)."""
-    wall = time.perf_counter()
-    rows_out = execute([to_sets(s) for s in drawn], sc, _paths(fmus), workers, scheduler,
-                       progress, spec.settle, desc=sc.name)
-    wall = time.perf_counter() - wall
-    rows = [{"sample": i, **flatten(s), **deviations(s, sc, spec), **r}
-            for i, (s, r) in enumerate(zip(drawn, rows_out))]
-    params = [k for k in rows[0] if k not in RESULT_KEYS and k != "sample"] if rows else []
+              plots: bool = True, total: int | None = None, resume: bool = False,
+              invocation: dict[str, Any] | None = None
+              ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Run drawn samples: a list (``pmlm campaign --versus`` runs one draw on two
+    scenarios) or ``(index, sample)`` pairs; write samples.csv, campaign.json and the
+    plots; (summary, rows of the finished samples)."""
+    if isinstance(drawn, list):
+        total, drawn = len(drawn), enumerate(drawn)
     out.mkdir(parents=True, exist_ok=True)
-    write_table(out / "samples.csv", rows)
+    journal = SampleJournal(out / "samples.csv", _header(sc, spec, seed), resume)
+    base = {"invocation": invocation} if invocation else {}
+    try:
+        have = set(journal.rows)
+        if invocation:
+            write_json(out / "campaign.json", {"scenario": sc.name, "running": True,
+                                               "samples_requested": total, **base})
+        waiting: dict[int, dict[str, Any]] = {}
+
+        def items():
+            for i, s in drawn:
+                if i not in have:
+                    waiting[i] = s
+                    yield i, to_sets(s)
+
+        def add(i: int, r: dict[str, Any]) -> None:
+            s = waiting.pop(i)
+            journal.add({"sample": i, **flatten(s), **deviations(s, sc, spec), **r})
+
+        wall = time.perf_counter()
+        complete = stream(items(), sc, _paths(fmus), add, workers, scheduler, progress,
+                          spec.settle, desc=sc.name, total=total)
+        wall = time.perf_counter() - wall
+    except BaseException:
+        journal.close()  # what was appended stays: --resume continues from it
+        raise
+    journal.finish()
+    rows = journal.sorted_rows()
+    params = [k for k in journal.header if k not in RESULT_KEYS and k != "sample"]
     summ = campaign_summary(sc, spec, rows, params, seed, workers, scheduler, wall)
-    (out / "campaign.json").write_text(json.dumps(summ, indent=2) + "\n", encoding="utf-8")
-    if plots:
+    summ.update(samples_requested=total, interrupted=not complete, **base)
+    write_json(out / "campaign.json", summ)
+    if plots and complete:
         plot_campaign(rows, summ, out)
     return summ, rows
 
@@ -91,7 +165,8 @@ def run_sweep(sc: Scenario, grid: dict[str, list[float]], fmus: dict[str, Path],
     rows_out = execute([to_sets(p) for p in points], sc, _paths(fmus), workers, scheduler,
                        progress, settle, desc=f"{sc.name} sweep")
     wall = time.perf_counter() - wall
-    rows = [{**p, **r} for p, r in zip(points, rows_out)]
+    rows = [{**p, **r} for p, r in zip(points, rows_out) if r is not None]
+    interrupted = len(rows) < len(points)
     out.mkdir(parents=True, exist_ok=True)
     write_table(out / "sweep.csv", rows)
     ex = sc.experiment
@@ -100,9 +175,10 @@ def run_sweep(sc: Scenario, grid: dict[str, list[float]], fmus: dict[str, Path],
         "settle": _settle_time(sc, settle),
         "experiment": {"start": ex.start, "stop": ex.stop, "step": ex.step,
                        "algorithm": ex.algorithm},
-        "points": rows, "wall_time_s": wall})
-    (out / "sweep.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    if plots:
+        "points": rows, "points_requested": len(points), "interrupted": interrupted,
+        "wall_time_s": wall})
+    write_json(out / "sweep.json", data)
+    if plots and rows and not interrupted:
         plot_sweep([r for r in rows if math.isfinite(r["ultimate_e"])] or rows, list(grid),
                    sc.name, out)
     return data

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -252,10 +254,15 @@ def draw_samples(sc: Scenario, spec: CampaignSpec, n: int, seed: int) -> list[di
     One generator, sample by sample in the table's order: sample i takes the same
     draws whatever n, so it is reproducible alone (``draw_sample``).
     """
+    return list(itertools.islice(iter_samples(sc, spec, seed), n))
+
+
+def iter_samples(sc: Scenario, spec: CampaignSpec, seed: int) -> Iterator[dict[str, Any]]:
+    """The samples of ``draw_samples`` one at a time, without end (a campaign of any
+    size draws sample i when it is about to run it)."""
     rng = np.random.default_rng(seed)
     base = {v.key: nominal(sc, v.key) for v in spec.vary}
-    out = []
-    for _ in range(n):
+    while True:
         sample: dict[str, Any] = {}
         for v in spec.vary:
             nom = base[v.key]
@@ -269,8 +276,7 @@ def draw_samples(sc: Scenario, spec: CampaignSpec, n: int, seed: int) -> list[di
                 vals = np.asarray(nom, dtype=float) + u
             sample[v.key] = tuple(float(x) for x in vals) if isinstance(nom, tuple) \
                 else float(vals[0])
-        out.append(sample)
-    return out
+        yield sample
 
 
 def to_sets(sample: dict[str, Any]) -> list[str]:

@@ -109,7 +109,7 @@ def bound_summary(rows: list[dict[str, Any]], confidence: float = CONFIDENCE
     count, which the bound is computed on as well.
     """
     n = len(rows)
-    violated = [i for i, r in enumerate(rows)
+    violated = [r.get("sample", i) for i, r in enumerate(rows)
                 if isinstance(r.get("margin"), float) and r["margin"] <= 0.0]
     inside = [i for i, r in enumerate(rows) if r.get("completed") and
               isinstance(r.get("margin"), float) and r["margin"] > 0.0]

@@ -6,6 +6,13 @@ content-addressed by the SHA-256 of their bytes). ``execute`` scatters the bundl
 once to every worker (``client.scatter(broadcast=True)``); each worker process
 writes the FMUs once into its own temporary folder and reuses them for every task
 (``FmuBundle.paths``). The workers need pmlm-model installed, nothing else.
+
+``stream`` hands each row to its caller as the sample finishes (the campaign
+appends it to samples.csv at once) and keeps only a few tasks in flight, so the
+number of samples costs no memory up front. A stop request (SIGINT/SIGTERM:
+``cosim.interrupt.REQUESTED``) is seen within a fraction of a second: no new
+task starts, the tasks still running are cancelled (on a local cluster Ctrl-C
+also reaches the worker processes) and are not reported, as they did not finish.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,8 +34,12 @@ from typing import Any
 import numpy as np
 
 from ..cosim.catalog import CONTROLLER
+from ..cosim.interrupt import REQUESTED
 from ..cosim.scenario import Scenario
 from .spec import _settle_time
+
+#: Seconds between looks at the stop request while waiting for Dask tasks.
+POLL_S = 0.2
 
 #: Columns of every result row after the sampled parameters.
 RESULT_KEYS = ("passed", "completed", "y_max", "y_min", "margin", "maxe", "rmse",
@@ -83,8 +95,9 @@ class FmuBundle:
 
 
 def run_one(sets: list[str], sc: Scenario, fmus: dict[str, str] | FmuBundle,
-            settle: float | None = None) -> dict[str, Any]:
-    """Run ``sc`` with the overrides ``sets``; one result row (never raises).
+            settle: float | None = None) -> dict[str, Any] | None:
+    """Run ``sc`` with the overrides ``sets``; one result row (never raises), or None if
+    a stop was requested during the run (in-process: the sample did not finish).
 
     Runs on a Dask worker: ``fmus`` is FMU name -> path, or an ``FmuBundle`` (then
     this process's copies are used); ``run_scenario`` extracts the FMUs and
@@ -100,7 +113,10 @@ def run_one(sets: list[str], sc: Scenario, fmus: dict[str, str] | FmuBundle,
         s = sc.with_overrides(sets)
         paths = fmus.paths() if isinstance(fmus, FmuBundle) else {
             k: Path(p) for k, p in fmus.items()}
-        row = result_row(s, run_scenario(s, paths, progress=False), settle)
+        res = run_scenario(s, paths, progress=False)
+        if res.error is not None and res.error.status == "interrupted":
+            return None
+        row = result_row(s, res, settle)
     except Exception as exc:  # a sample that cannot even start is a failed sample
         row["error"] = f"{type(exc).__name__}: {exc}"
     row["wall_s"] = time.perf_counter() - wall
@@ -173,59 +189,144 @@ def _failed_row(message: str) -> dict[str, Any]:
 
 def execute(items: list[list[str]], sc: Scenario, fmu_paths: dict[str, str],
             workers: int = 2, scheduler: str | None = None, progress: bool = False,
-            settle: float | None = None, desc: str = "samples") -> list[dict[str, Any]]:
-    """Run every item (a set list); rows in the items' order.
+            settle: float | None = None, desc: str = "samples") -> list[dict[str, Any] | None]:
+    """Run every item (a set list); rows in the items' order, None for an item that did
+    not finish because a stop was requested (see ``stream``)."""
+    rows: list[dict[str, Any] | None] = [None] * len(items)
+
+    def keep(i: int, row: dict[str, Any]) -> None:
+        rows[i] = row
+
+    stream(enumerate(items), sc, fmu_paths, keep, workers, scheduler, progress, settle, desc,
+           total=len(items))
+    return rows
+
+
+def stream(items: Iterable[tuple[int, list[str]]], sc: Scenario, fmu_paths: dict[str, str],
+           on_row: Callable[[int, dict[str, Any]], None], workers: int = 2,
+           scheduler: str | None = None, progress: bool = False,
+           settle: float | None = None, desc: str = "samples",
+           total: int | None = None) -> bool:
+    """Run each ``(index, sets)`` item; ``on_row(index, row)`` as each finishes (in the
+    order they finish). True if every item ran, False if a stop was requested.
 
     ``scheduler``: address of an existing dask.distributed scheduler (its workers
     may share no file with this process); else a local cluster of ``workers``
     processes with one thread each; ``workers=0`` runs in-process without Dask
     (debugging). On Dask the FMUs are read here and scattered once to every worker
-    as an ``FmuBundle``. A task that raised or whose worker died becomes a failed
-    row with the error.
+    as an ``FmuBundle``; at most two tasks per worker thread are in flight. A task
+    that raised or whose worker died becomes a failed row with the error, unless a
+    stop was requested (then it is one of the samples that did not finish).
     """
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(items), desc=desc, unit="run", mininterval=0.5)
+        bar = tqdm(total=total, desc=desc, unit="run", mininterval=0.5)
+
+    def done(i: int, row: dict[str, Any]) -> None:
+        on_row(i, row)
+        if bar is not None:
+            bar.update(1)
+
     try:
         if not scheduler and workers == 0:
-            rows = []
-            for it in items:
-                rows.append(run_one(it, sc, fmu_paths, settle))
-                if bar is not None:
-                    bar.update(1)
-            return rows
-        import logging
-
-        from distributed import Client, LocalCluster, as_completed
-
-        bundle = FmuBundle.from_paths(fmu_paths)
-        if scheduler:
-            cluster, client = None, Client(scheduler)
-        else:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0", silence_logs=logging.ERROR)
-            client = Client(cluster)
-        try:
-            _check_workers(client, scheduler)
-            shared = client.scatter(bundle, broadcast=True)
-            futures = client.map(run_one, items, sc=sc, fmus=shared, settle=settle,
-                                 pure=False)
-            for _ in as_completed(futures):
-                if bar is not None:
-                    bar.update(1)
-            rows = []
-            for fut in futures:
-                if fut.status == "finished":
-                    rows.append(fut.result())
-                else:
-                    rows.append(_failed_row(f"task failed: {fut.exception()!r}"))
-            return rows
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            for i, it in items:
+                if REQUESTED.is_set():
+                    return False
+                row = run_one(it, sc, fmu_paths, settle)
+                if row is None:
+                    return False
+                done(i, row)
+            return True
+        return _stream_dask(items, sc, fmu_paths, done, workers, scheduler, settle)
     finally:
         if bar is not None:
             bar.close()
+
+
+def _stream_dask(items: Iterable[tuple[int, list[str]]], sc: Scenario,
+                 fmu_paths: dict[str, str], done: Callable[[int, dict[str, Any]], None],
+                 workers: int, scheduler: str | None, settle: float | None) -> bool:
+    import logging
+
+    from distributed import Client, LocalCluster, wait
+
+    bundle = FmuBundle.from_paths(fmu_paths)
+    if scheduler:
+        cluster, client = None, Client(scheduler)
+    else:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", silence_logs=logging.ERROR,
+                               preload=["pmlm_model.campaign.worker_setup"])
+        client = Client(cluster)
+    pending: dict[Any, int] = {}
+    try:
+        _check_workers(client, scheduler)
+        if REQUESTED.is_set():
+            return False
+        shared = client.scatter(bundle, broadcast=True)
+        threads = sum(w.get("nthreads", 1) for w in
+                      client.scheduler_info().get("workers", {}).values()) or 1
+        window = 2 * threads
+        source = iter(items)
+        exhausted = False
+        while True:
+            while not exhausted and len(pending) < window and not REQUESTED.is_set():
+                nxt = next(source, None)
+                if nxt is None:
+                    exhausted = True
+                    break
+                i, it = nxt
+                pending[client.submit(run_one, it, sc=sc, fmus=shared, settle=settle,
+                                      pure=False)] = i
+            if REQUESTED.is_set():
+                return False
+            if not pending:
+                return True
+            try:
+                finished, _ = wait(list(pending), timeout=POLL_S, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                continue
+            for fut in finished:
+                i = pending.pop(fut)
+                if fut.status == "finished":
+                    row = fut.result()
+                    if row is not None:
+                        done(i, row)
+                elif REQUESTED.is_set():
+                    pass  # stopped by the signal (Ctrl-C reaches local workers too)
+                else:
+                    done(i, _failed_row(f"task failed: {fut.exception()!r}"))
+    finally:
+        if pending or REQUESTED.is_set():  # stopping: cancel, close without waiting long
+            try:
+                client.cancel(list(pending))
+                client.close(timeout=1)
+            except Exception:  # noqa: BLE001 - the cluster may be going down already
+                pass
+            if cluster is not None:
+                _stop_local(cluster)
+        else:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+def _stop_local(cluster: Any) -> None:
+    """Stop a local cluster at once: its worker processes (ours) are killed, as a task
+    inside an FMU call cannot be interrupted and would hold a clean close for as long
+    as the sample runs."""
+    import signal
+
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        pid = getattr(getattr(getattr(nanny, "process", None), "process", None), "pid", None)
+        if pid:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+    try:
+        cluster.close(timeout=2)
+    except Exception:  # noqa: BLE001 - its workers are gone; nothing is left to save
+        pass

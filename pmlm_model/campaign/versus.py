@@ -50,6 +50,9 @@ def run_versus(a: Scenario, b: Scenario, spec: CampaignSpec, samples: int, seed:
         summ, rows = run_drawn(sc, spec, drawn, seed, fmus, out / _dir_name(sc.name), workers,
                                scheduler, progress, plots)
         sides.append((sc, summ, rows))
+        if summ["interrupted"]:  # stopped by a signal: each side's folder has its rows
+            return {"interrupted": True, "samples": samples,
+                    "finished": {s.name: sm["samples"] for s, sm, _ in sides}}, sides
     wall = time.perf_counter() - wall
     data = versus_summary(sides, spec, seed, wall, replay_hint)
     write_table(out / "versus.csv", versus_rows(sides))

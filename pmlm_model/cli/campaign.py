@@ -55,6 +55,10 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     from ..cosim.scenario import resolve_scenario
 
     try:
+        if args.resume is not None:
+            _resume_args(args)
+        elif args.scenario is None:
+            raise ScenarioError("command line", "SCENARIO", "a scenario (or --resume OUT)")
         path = resolve_scenario(args.scenario)
         sc0, spec = load_campaign(path)
         sc = _overridden(campaign_scenario(sc0, spec), args)
@@ -80,14 +84,56 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     n = args.samples or spec.samples or 100
     if vs is not None:
         return _versus(args, sc, vs, spec, n, seed, fmus, out)
+    from ..campaign.journal import JournalError
     from ..campaign.runs import run_campaign
 
-    summ = run_campaign(sc, spec, n, seed, fmus, out, args.workers, args.scheduler,
-                        _show_progress(args), plots=not args.no_plots)
-    print(_campaign_line(sc.name, summ, n) + f"; {summ['wall_time_s']:.1f} s wall -> {out}")
-    print(_bound_line(summ))
+    invocation = {"scenario": str(Path(path).resolve()), "set": list(args.set),
+                  "step": args.step, "stop": args.stop, "algorithm": args.algorithm,
+                  "max_steps": args.max_steps, "seed": seed, "samples": n}
+    try:
+        summ = run_campaign(sc, spec, n, seed, fmus, out, args.workers, args.scheduler,
+                            _show_progress(args), plots=not args.no_plots,
+                            resume=args.resume is not None, invocation=invocation)
+    except JournalError as exc:
+        return bad_input(f"--resume: {exc}")
+    done = summ["samples"]
+    print(_campaign_line(sc.name, summ, done) + f"; {summ['wall_time_s']:.1f} s wall -> {out}")
+    if done:
+        print(_bound_line(summ))
+    if summ["interrupted"]:
+        print(f"  interrupted: {done} of {n} samples finished, their rows are in "
+              f"{out / 'samples.csv'} and the statistics above are over those {done}; "
+              f"continue with: pmlm campaign --resume {out}")
+        return EXIT_FAIL
     _worst_line(out, summ, args.scenario)
     return EXIT_OK if summ["passed"] == n else EXIT_FAIL
+
+
+def _resume_args(args: argparse.Namespace) -> None:
+    """``--resume OUT``: the scenario, overrides, seed and sample count OUT's
+    campaign.json recorded (``--samples`` may raise the count)."""
+    from ..campaign.runs import read_invocation
+
+    for opt, given in (("SCENARIO", args.scenario is not None),
+                       ("--replay", args.replay is not None),
+                       ("--versus", args.versus not in (None, "none")), ("--set", args.set),
+                       ("--seed", args.seed is not None), ("--out", args.out is not None)):
+        if given:
+            raise ScenarioError("command line", f"--resume with {opt}",
+                                "no SCENARIO, --replay, --versus, --set, --seed or --out: "
+                                "the campaign folder records them")
+    try:
+        inv = read_invocation(Path(args.resume))
+    except ValueError as exc:
+        raise ScenarioError("command line", "--resume", "a folder of an interrupted "
+                            "pmlm campaign", str(exc)) from None
+    args.scenario, args.set, args.seed = inv["scenario"], list(inv.get("set") or []), \
+        inv.get("seed")
+    for key in ("step", "stop", "algorithm", "max_steps"):
+        setattr(args, key, inv.get(key))
+    if args.samples is None:
+        args.samples = inv.get("samples")
+    args.versus, args.out = "none", args.resume
 
 
 def _sets(sample):
@@ -124,7 +170,7 @@ def _worst_line(out: Path, summ: dict, scenario: str) -> None:
     if w is None:
         return
     with (out / "samples.csv").open(encoding="utf-8") as fh:
-        row = list(csv.DictReader(fh))[w["sample"]]
+        row = next(r for r in csv.DictReader(fh) if r["sample"] == str(w["sample"]))
     parsed = {k: _value(v) for k, v in row.items()}
     print(f"  worst {row_line(parsed)}")
     print(f"  replay it alone: pmlm campaign {scenario} --replay {w['sample']}")
@@ -148,6 +194,11 @@ def _versus(args, sc, vs, spec, n: int, seed: int, fmus, out: Path) -> int:
 
     data, _ = run_versus(sc, vs, spec, n, seed, fmus, out, args.workers, args.scheduler,
                       _show_progress(args), plots=not args.no_plots, replay_hint=args.scenario)
+    if data.get("interrupted"):
+        done = ", ".join(f"{k}: {v}" for k, v in data["finished"].items())
+        print(f"interrupted: finished samples of {n} ({done}) are in {out}/*/samples.csv; "
+              "no comparison written")
+        return EXIT_FAIL
     print(f"{data['samples']} samples (seed {seed}), the same for both; "
           f"{data['wall_time_s']:.1f} s wall -> {out}")
     head = (f"{'scenario':40s} {'violated':>9s} {'share':>7s} {'95% upper':>9s} "
@@ -197,6 +248,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         return bad_input(exc)
     data = run_sweep(sc, grid, fmus, out, args.workers, args.scheduler,
                      _show_progress(args), args.settle, plots=not args.no_plots)
+    if data["interrupted"]:
+        print(f"{sc.name}: interrupted: {len(data['points'])} of {data['points_requested']} "
+              f"points finished, written to {out}")
+        return EXIT_FAIL
     keys, rows, ex = list(grid), data["points"], sc.experiment
     print(f"{sc.name}: ultimate error = max |e| for t >= {data['settle']:g} s ({ex.algorithm}, "
           f"step {ex.step:g} s)")
@@ -249,8 +304,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                                         "table"),
             ("sweep", _cmd_sweep, "grid over FMU parameters: ultimate tracking error per point")):
         p = sub.add_parser(name, help=text)
-        p.add_argument("scenario", metavar="SCENARIO")
+        p.add_argument("scenario", metavar="SCENARIO", nargs="?" if name == "campaign" else None)
         if name == "campaign":
+            p.add_argument("--resume", default=None, metavar="OUT",
+                           help="continue the interrupted campaign in OUT (its scenario, "
+                                "overrides, seed and samples are recorded there): the "
+                                "finished samples are kept, the others run")
             p.add_argument("--samples", type=int, default=None,
                            help="number of samples (default: [campaign] samples, else 100)")
             p.add_argument("--seed", type=int, default=None,
