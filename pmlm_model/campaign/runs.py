@@ -6,6 +6,7 @@ import itertools
 import json
 import math
 import os
+import threading
 import time
 from collections.abc import Iterable
 from dataclasses import replace
@@ -74,6 +75,19 @@ def run_campaign(sc: Scenario, spec: CampaignSpec, samples: int, seed: int,
                      total=samples, resume=resume, invocation=invocation)[0]
 
 
+def _prefetch_statistics() -> None:
+    """Import scipy.stats (the summary's rank correlations and bounds) in the background
+    while the samples run: a stopped campaign then writes its summary at once instead of
+    after a multi-second import."""
+    def load() -> None:
+        try:
+            import scipy.stats  # noqa: F401
+        except Exception:  # noqa: BLE001 - the summary imports it again and reports
+            pass
+
+    threading.Thread(target=load, name="pmlm-prefetch-scipy", daemon=True).start()
+
+
 def _header(sc: Scenario, spec: CampaignSpec, seed: int) -> list[str]:
     first = draw_sample(sc, spec, seed, 0)
     return ["sample", *flatten(first), *deviations(first, sc, spec), *RESULT_KEYS]
@@ -90,6 +104,7 @@ def run_drawn(sc: Scenario, spec: CampaignSpec, drawn: Iterable, seed: int,
     plots; (summary, rows of the finished samples)."""
     if isinstance(drawn, list):
         total, drawn = len(drawn), enumerate(drawn)
+    _prefetch_statistics()
     out.mkdir(parents=True, exist_ok=True)
     journal = SampleJournal(out / "samples.csv", _header(sc, spec, seed), resume)
     base = {"invocation": invocation} if invocation else {}
