@@ -129,10 +129,10 @@ def parse_campaign(table: Any, sc: Scenario, src: str) -> CampaignSpec:
 
 def load_campaign(path: str | Path) -> tuple[Scenario, CampaignSpec]:
     """The scenario of ``path`` and its validated ``[campaign]`` table."""
-    from ..cosim.scenario import tomllib
+    from ..cosim.textfile import read_toml
 
     sc = load_scenario(path)
-    data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    data = read_toml(path, str(path))
     if "campaign" not in data:
         raise ScenarioError(str(path), "campaign", "a [campaign] table (pmlm campaign)")
     return sc, parse_campaign(data["campaign"], sc, str(path))

@@ -53,6 +53,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from .errors import ScenarioError
+from .textfile import read_toml
 
 
 @dataclass(frozen=True)
@@ -528,17 +529,7 @@ def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file (raises ScenarioError)."""
     p = Path(path)
     src = str(p)
-    try:
-        text = p.read_bytes().decode("utf-8")
-    except OSError as exc:
-        raise ScenarioError(src, "file", "a readable scenario file", exc.strerror) from None
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(src, "file", "a UTF-8 text file",
-                            f"byte {exc.start}: {exc.reason}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(src, "toml", f"valid TOML ({exc})") from None
+    data = read_toml(p, src)  # bounded, regular files only, nesting errors caught
     return parse_scenario(data, src, p.stem)
 
 
