@@ -13,6 +13,7 @@ in-process run (``--workers 0``) with the same seed.
 from __future__ import annotations
 
 import csv
+import json
 import os
 import shutil
 import signal
@@ -164,3 +165,34 @@ def test_campaign_on_a_cluster_that_shares_no_files(cluster, tmp_path, fmus) -> 
     assert len(runs["cluster"]) == 2
     assert all(r["error"] == "" and r["passed"] == "True" for r in runs["cluster"])
     assert runs["cluster"] == runs["local"]
+
+
+def test_interrupted_campaign_on_a_cluster_keeps_its_rows(cluster, tmp_path, fmus) -> None:
+    """SIGINT to the client of a remote cluster: the finished samples are written, the
+    tasks left are cancelled on the cluster, exit 1 (--resume: tests/test_interrupt.py)."""
+    address, _ = cluster
+    client_dir = tmp_path / "client"
+    (client_dir / "scenarios").mkdir(parents=True)
+    shutil.copy(ROOT / "scenarios" / f"{SCENARIO}.toml", client_dir / "scenarios")
+    fmu_dir = str(Path(next(iter(fmus.values()))).parent)
+    env = {k: v for k, v in os.environ.items() if k != "PMLM_CACHE_DIR"}
+    env.update(CI="1", MPLBACKEND="Agg")
+    cmd = [sys.executable, "-m", "pmlm_model.cli", "campaign", f"scenarios/{SCENARIO}.toml",
+           "--samples", "5", "--seed", "5", "--stop", "5.6", "--fmu-dir", fmu_dir,
+           "--no-plots", "--scheduler", address, "--out", str(tmp_path / "cut")]
+    proc = subprocess.Popen(cmd, cwd=client_dir, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    samples = tmp_path / "cut" / "samples.csv"
+    deadline = time.monotonic() + 120
+    while not (samples.exists() and samples.read_bytes().count(b"\n") >= 2):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1, out + err
+    assert "Traceback" not in err and "task failed" not in out, out + err
+    kept = _rows(samples)
+    assert 1 <= len(kept) < 5 and "interrupted:" in out
+    summ = json.loads((tmp_path / "cut" / "campaign.json").read_text())
+    assert summ["interrupted"] is True and summ["samples"] == len(kept)
+    assert summ["bound"]["violations"]["n"] == len(kept)  # over the finished samples only
