@@ -541,6 +541,16 @@ the same `y_bounds` and the varied instances; its own `[campaign]` table is not 
   time per sample.
 - `margin_hist.png` and `maxe_scatter.png` (MAXE against the most influential
   parameter by |Spearman|).
+- `samples.csv` is written as the samples finish (each row appended and synced to
+  disk at once), then sorted by sample at the end. SIGINT or SIGTERM (Ctrl-C also
+  reaches local workers, which ignore it) stops the campaign after the samples
+  finished by then: their rows stay, `campaign.json` covers those only (`samples` is
+  their number n, `samples_requested`, `interrupted: true`; every statistic and bound
+  is over the n finished), no plots, exit 1; a second signal exits 130 at once.
+  `pmlm campaign --resume OUT` continues it (scenario, overrides, seed and sample
+  count are recorded in OUT's `campaign.json`; `--samples` may raise the count): the
+  finished rows are kept, the others run, and `samples.csv` ends as an uninterrupted
+  run's with the same seed (but `wall_s`).
 - With `--versus`: one such folder per scenario, plus `versus.csv` (per sample the
   parameters, then `SCENARIO:margin`, `SCENARIO:y_max`, ... for both), `versus.json`
   (what differs between the two scenarios; per controller the bounds, quantiles,
