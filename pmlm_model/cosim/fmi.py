@@ -138,9 +138,11 @@ class FmuLog:
         entry.add(t, text)
 
     def text(self, instance: str, min_status: int = 2) -> str:
-        """The last messages of ``instance`` with at least ``min_status`` (else its last one)."""
+        """The last messages of ``instance`` with at least ``min_status`` (else its last one),
+        without the wrapper's echo of an FMU's own error (``Python exception in ...``)."""
         msgs = list(self.recent.get(instance, ()))
         sel = [m for s, m in msgs if s >= min_status] or [m for _, m in msgs[-1:]]
+        sel = [m for m in sel if not m.startswith("Python exception in ")] or sel
         return " | ".join(sel[-3:])
 
     def summary(self) -> list[LogEntry]:
