@@ -1,7 +1,8 @@
 """Co-simulation of the PMLM FMUs: scenario files, the fmpy-based master, results, plots.
 
 The stages of a run, one way (each module imports only modules above it in this list,
-and the helpers errors.py, catalog.py, validate.py, interrupt.py, fmu_file.py):
+and the helpers errors.py, catalog.py, validate.py, textfile.py, interrupt.py,
+fmu_file.py):
 
     scenario.py      the scenario file, validated into a frozen Scenario (data)
     fmi.py           the FMI 2.0 binding of one instance (Slave) and the FMU log
