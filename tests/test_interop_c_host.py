@@ -1,15 +1,14 @@
-"""A non-Python host (C, dlopen) runs the plant FMU with libpython preloaded, as
-docs/interop.md says, and fails without the preload with the documented message."""
+"""A non-Python host (C, dlopen) runs the plant FMU as a Simulink-style tool would: no
+LD_PRELOAD, no Python variable, an empty environment; the numbers equal fmpy's.
+(tests/test_any_host.py runs every FMU, every resource URI form and each way of
+finding Python.)"""
 
 from __future__ import annotations
 
 import math
-import os
-import re
 import shutil
 import subprocess
 import sys
-import sysconfig
 import zipfile
 from pathlib import Path
 
@@ -19,53 +18,45 @@ REPO = Path(__file__).resolve().parent.parent
 HOST_C = REPO / "pmlm_model" / "interop" / "c" / "pmlm_host.c"
 STEPS, H, AMP, FREQ = 200, 1e-3, 10.0, 5.0
 
+pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="the linux64 binary only")
 
-def libpython() -> Path | None:
-    """The shared libpython of this interpreter (None if Python was built static)."""
-    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
-        return None
-    name = sysconfig.get_config_var("INSTSONAME") or sysconfig.get_config_var("LDLIBRARY")
-    p = Path(sysconfig.get_config_var("LIBDIR")) / name
-    return p if p.exists() else None
+
+def compile_host(dest: Path) -> Path:
+    """pmlm_host.c compiled with the system C compiler (skip if there is none)."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler (cc) available")
+    import fmpy
+
+    exe = dest / "pmlm_host"
+    inc = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run([cc, "-std=c99", "-Wall", "-Werror", f"-I{inc}", str(HOST_C), "-ldl",
+                    "-lm", "-o", str(exe)], check=True, timeout=120)
+    return exe
 
 
 @pytest.fixture(scope="module")
 def host(fmus, tmp_path_factory):
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc not available")
-    import fmpy
     from fmpy import read_model_description
 
     d = tmp_path_factory.mktemp("chost")
-    exe = d / "pmlm_host"
-    inc = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", f"-I{inc}", str(HOST_C), "-ldl",
-                    "-lm", "-o", str(exe)], check=True, timeout=120)
+    exe = compile_host(d)
     unz = d / "PMLMPlant"
     with zipfile.ZipFile(fmus["PMLMPlant"]) as zf:
         zf.extractall(unz)
     md = read_model_description(str(fmus["PMLMPlant"]))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    args = [str(exe), str(unz), md.guid, str(vr["v"]), str(vr["y"]), str(STEPS), repr(H),
-            repr(AMP), repr(FREQ)]
-    return args
+    return [str(exe), str(unz), "PMLMPlant", md.guid, "uri", str(STEPS), repr(H),
+            str(vr["v"]), str(vr["y"]), repr(AMP), repr(FREQ)]
 
 
-def _env(preload: Path | None) -> dict:
-    env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
-    if preload is not None:
-        env["LD_PRELOAD"] = str(preload)
-    return env
-
-
-def test_c_host_runs_the_plant_with_libpython_preloaded(host, fmus):
-    lib = libpython()
-    if lib is None:
-        pytest.skip("this Python has no shared libpython (Py_ENABLE_SHARED=0): a C host "
-                    "must link or load a shared libpython of the same version instead")
-    out = subprocess.run(host, capture_output=True, text=True, timeout=120, env=_env(lib))
+def _rows(out: subprocess.CompletedProcess) -> list[tuple[float, ...]]:
     assert out.returncode == 0, out.stderr[-2000:]
-    rows = [tuple(map(float, ln.split())) for ln in out.stdout.splitlines()]
+    return [tuple(map(float, ln.split())) for ln in out.stdout.splitlines()]
+
+
+def test_c_host_runs_the_plant_with_an_empty_environment(host, fmus):
+    rows = _rows(subprocess.run(host, capture_output=True, text=True, timeout=120, env={}))
     assert len(rows) == STEPS + 1
     sys.path.insert(0, str(REPO / "tests"))
     from fmu_util import Slave
@@ -87,8 +78,16 @@ def test_c_host_runs_the_plant_with_libpython_preloaded(host, fmus):
     assert rows[-1][2] != 0.0
 
 
-def test_c_host_without_the_preload_fails_with_undefined_python_symbols(host):
-    out = subprocess.run(host, capture_output=True, text=True, timeout=60, env=_env(None))
-    assert out.returncode == 3, (out.returncode, out.stderr)
-    assert "dlopen failed" in out.stderr, out.stderr
-    assert re.search(r"undefined symbol: _?Py\w+", out.stderr), out.stderr
+def test_c_host_with_libpython_preloaded_still_works(host):
+    """The old way (LD_PRELOAD of libpython) is a fallback: the binary then uses the
+    preloaded interpreter, and gives the same numbers."""
+    from pmlm_model.fmus.native import libpython
+
+    lib = libpython()
+    if lib is None:
+        pytest.skip("this Python has no shared libpython")
+    plain = _rows(subprocess.run(host, capture_output=True, text=True, timeout=120, env={}))
+    pre = subprocess.run([host[0], "-l", *host[1:]], capture_output=True, text=True,
+                         timeout=120, env={"LD_PRELOAD": str(lib)})
+    assert _rows(pre) == plain
+    assert "Python: the interpreter in this process" in pre.stderr, pre.stderr

@@ -126,9 +126,9 @@ def _pythonfmu_dir() -> Path:
 
 def _binaries() -> list[tuple[Path, str, str]]:
     """(file, platform folder, suffix) of the wrapper libraries: pythonfmu's prebuilt
-    ones, each replaced by the patched build of pmlm_model.fmus.native where there is one
-    for this pythonfmu version (linux64: no use after free at process exit, Python
-    exceptions return fmi2Error; see pmlm_model/fmus/native/README.md)."""
+    ones, each replaced by the binary of pmlm_model.fmus.native where there is one for
+    this pythonfmu version (linux64: finds Python by itself, any resource URI, glibc
+    2.17, errors always logged; see pmlm_model/fmus/native/README.md)."""
     from pythonfmu import __version__ as pythonfmu_version
 
     from .native import wrapper_binaries
@@ -251,6 +251,9 @@ def _resources(stamp: str, name: str) -> tuple[dict[str, bytes], str]:
         raise BuildError(f"{FMU_SOURCES[name]} must define 'class {name}(Fmi2Slave):'")
     files[f"{module}.py"] = slave.encode("utf-8")
     files["slavemodule.txt"] = module.encode()
+    from .native import HINT_FILE, python_hint
+
+    files[HINT_FILE] = python_hint()  # where the native binary may find a Python
     return files, module
 
 

@@ -1,22 +1,33 @@
-"""The patched pythonfmu wrapper binary shipped with the package (see ``build_wrapper``).
+"""The FMUs' native binary (``src/pmlm_fmi2.c``, built by ``build_wrapper``).
 
-``wrapper_binaries(pythonfmu_version)`` lists the shipped binaries that may replace
-pythonfmu's prebuilt ones in an FMU: those recorded in ``wrapper.json`` for that
-pythonfmu version whose file is present and has the recorded SHA-256. Each entry
-is ``(file, platform folder, suffix)``, as ``pmlm_model.fmus.builder`` lists pythonfmu's.
-Only linux64 is built here; win64 keeps pythonfmu's DLL.
+``wrapper_binaries(pythonfmu_version)`` lists the shipped binaries that replace
+pythonfmu's prebuilt wrapper in an FMU: those recorded in ``wrapper.json`` for that
+pythonfmu version (the Fmi2Slave protocol they speak) whose file is present and has
+the recorded SHA-256. Each entry is ``(file, platform folder, suffix)``, as
+``pmlm_model.fmus.builder`` lists pythonfmu's. Only linux64 is shipped; win64 keeps
+pythonfmu's DLL.
+
+``python_hint()`` is the text of ``resources/pmlm_python.txt``: the interpreter that
+built the FMU and its shared libpython, which the binary tries (third, after an
+interpreter already in the process and PMLM_LIBPYTHON / PMLM_PYTHON) when the host
+process has no Python.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
+import sys
+import sysconfig
 from pathlib import Path
 
-__all__ = ["MANIFEST", "wrapper_binaries"]
+__all__ = ["HINT_FILE", "MANIFEST", "libpython", "python_hint", "wrapper_binaries"]
 
 _HERE = Path(__file__).resolve().parent
 MANIFEST = _HERE / "wrapper.json"
+#: the resources/ file the binary reads to find the interpreter the FMU was built with
+HINT_FILE = "pmlm_python.txt"
 
 
 def wrapper_binaries(pythonfmu_version: str) -> list[tuple[Path, str, str]]:
@@ -33,3 +44,26 @@ def wrapper_binaries(pythonfmu_version: str) -> list[tuple[Path, str, str]]:
         if f.is_file() and hashlib.sha256(f.read_bytes()).hexdigest() == entry.get("sha256"):
             out.append((f, Path(rel).parent.as_posix(), f.suffix))
     return out
+
+
+def libpython() -> Path | None:
+    """The shared libpython of this interpreter, or None (a static build)."""
+    var = sysconfig.get_config_var
+    libdir = var("LIBDIR") or ""
+    for d in (libdir, os.path.join(libdir, var("MULTIARCH") or "")):
+        for name in (var("INSTSONAME"), var("LDLIBRARY")):
+            if name and ".so" in name and Path(d, name).is_file():
+                return Path(d, name)
+    return None
+
+
+def python_hint() -> bytes:
+    """``executable=``, ``libpython=`` and ``home=`` lines for this interpreter."""
+    lib = libpython()
+    lines = [
+        f"executable={sys.executable}",
+        f"libpython={lib or ''}",
+        f"home={sys.base_prefix}",
+        f"version={sys.version_info[0]}.{sys.version_info[1]}",
+    ]
+    return ("\n".join(lines) + "\n").encode("utf-8", "surrogateescape")

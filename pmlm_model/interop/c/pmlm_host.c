@@ -1,20 +1,30 @@
 /*
- * pmlm_host: a minimal non-Python FMI 2.0 co-simulation host for the PMLMPlant FMU.
+ * pmlm_host: a minimal non-Python FMI 2.0 co-simulation host for one PMLM FMU.
  *
  * It does what a Simulink-style tool does: dlopen the FMU's binary, instantiate it,
- * step it with a voltage profile v(t) = V sin(2 pi f t) and print t, v, y per step.
+ * drive one real input with v(t) = V sin(2 pi f t), step it, print t, v, y per step
+ * (y: one real output).
  *
- *   pmlm_host FMU_DIR GUID VR_V VR_Y STEPS H [V F]
+ *   pmlm_host [-l] FMU_DIR MODEL GUID FORM STEPS H VR_IN VR_OUT [V F]
  *
- * FMU_DIR  the unzipped FMU (binaries/linux64/PMLMPlant.so, resources/)
- * GUID     the guid attribute of its modelDescription.xml
- * VR_V     value reference of the input v, VR_Y of the output y
- * STEPS, H number of communication steps and their size (s); V (V), F (Hz) default 10, 5
+ * FMU_DIR  the unzipped FMU (an absolute path; binaries/linux64/MODEL.so, resources/)
+ * MODEL    the modelIdentifier; GUID the guid attribute of its modelDescription.xml
+ * FORM     how fmuResourceLocation is written (FMI 2.0, 2.1.5: an RFC 3986 file URI):
+ *            uri        file:///p with each byte outside [A-Za-z0-9-._~/] as %XX
+ *                       (what fmpy and Python's Path.as_uri() give)
+ *            short      file:/p, same escapes
+ *            localhost  file://localhost/p, same escapes
+ *            raw        file://p, p unescaped (not a valid URI with spaces; common)
+ *            path       p itself (not a URI; some importers pass it)
+ * STEPS, H number of communication steps and their size (s)
+ * VR_IN    value reference of the driven real input, or - for none
+ * VR_OUT   value reference of the printed real output
+ * V, F     amplitude and frequency (Hz) of the input, default 10, 5
+ * -l       instantiate with loggingOn = fmi2True
  *
- * Build:  gcc -std=c99 -I<fmpy>/c-code pmlm_host.c -ldl -o pmlm_host
- * A pythonfmu FMU takes the Python C API from the host process, so a C host must
- * preload libpython:  LD_PRELOAD=<libpython3.X.so.1.0> ./pmlm_host ...
- * Without it, dlopen fails with "undefined symbol: Py..." (exit code 3).
+ * Build:  cc -std=c99 -I<fmpy>/c-code pmlm_host.c -ldl -lm -o pmlm_host
+ * Nothing else is needed: the FMU's binary finds a Python by itself (see docs/interop.md).
+ * Exit codes: 2 usage, 3 dlopen failed, 4 missing symbol, 5 an FMI call failed.
  */
 #include <dlfcn.h>
 #include <math.h>
@@ -53,22 +63,63 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status
         }                                                                         \
     } while (0)
 
+/* path -> URI path part: bytes outside the unreserved set and '/' as %XX */
+static void escape(const char *p, char *out, size_t n) {
+    static const char hex[] = "0123456789ABCDEF";
+    size_t j = 0;
+    for (; *p && j + 4 < n; ++p) {
+        unsigned char ch = (unsigned char)*p;
+        if ((ch >= 'A' && ch <= 'Z') || (ch >= 'a' && ch <= 'z') || (ch >= '0' && ch <= '9') ||
+            strchr("-._~/", ch)) {
+            out[j++] = (char)ch;
+        } else {
+            out[j++] = '%';
+            out[j++] = hex[ch >> 4];
+            out[j++] = hex[ch & 15];
+        }
+    }
+    out[j] = 0;
+}
+
 int main(int argc, char **argv) {
-    if (argc < 7) {
-        fprintf(stderr, "usage: %s FMU_DIR GUID VR_V VR_Y STEPS H [V F]\n", argv[0]);
+    int logging = 0;
+    if (argc > 1 && strcmp(argv[1], "-l") == 0) {
+        logging = 1;
+        ++argv;
+        --argc;
+    }
+    if (argc < 9) {
+        fprintf(stderr, "usage: %s [-l] FMU_DIR MODEL GUID FORM STEPS H VR_IN VR_OUT [V F]\n",
+                argv[0]);
         return 2;
     }
-    const char *dir = argv[1], *guid = argv[2];
-    fmi2ValueReference vr_v = (fmi2ValueReference)strtoul(argv[3], NULL, 10);
-    fmi2ValueReference vr_y = (fmi2ValueReference)strtoul(argv[4], NULL, 10);
+    const char *dir = argv[1], *model = argv[2], *guid = argv[3], *form = argv[4];
     long steps = strtol(argv[5], NULL, 10);
     double h = strtod(argv[6], NULL);
-    double amp = argc > 7 ? strtod(argv[7], NULL) : 10.0;
-    double freq = argc > 8 ? strtod(argv[8], NULL) : 5.0;
+    int has_in = strcmp(argv[7], "-") != 0;
+    fmi2ValueReference vr_in = has_in ? (fmi2ValueReference)strtoul(argv[7], NULL, 10) : 0;
+    fmi2ValueReference vr_out = (fmi2ValueReference)strtoul(argv[8], NULL, 10);
+    double amp = argc > 9 ? strtod(argv[9], NULL) : 10.0;
+    double freq = argc > 10 ? strtod(argv[10], NULL) : 5.0;
 
-    char path[4096], resources[4096];
-    snprintf(path, sizeof path, "%s/binaries/linux64/PMLMPlant.so", dir);
-    snprintf(resources, sizeof resources, "file://%s/resources", dir);
+    char path[4096], res[4096], esc[12288], resources[12400];
+    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, model);
+    snprintf(res, sizeof res, "%s/resources", dir);
+    escape(res, esc, sizeof esc);
+    if (strcmp(form, "uri") == 0) {
+        snprintf(resources, sizeof resources, "file://%s", esc);
+    } else if (strcmp(form, "short") == 0) {
+        snprintf(resources, sizeof resources, "file:%s", esc);
+    } else if (strcmp(form, "localhost") == 0) {
+        snprintf(resources, sizeof resources, "file://localhost%s", esc);
+    } else if (strcmp(form, "raw") == 0) {
+        snprintf(resources, sizeof resources, "file://%s", res);
+    } else if (strcmp(form, "path") == 0) {
+        snprintf(resources, sizeof resources, "%s", res);
+    } else {
+        fprintf(stderr, "pmlm_host: unknown FORM %s (uri, short, localhost, raw, path)\n", form);
+        return 2;
+    }
 
     void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!lib) {
@@ -86,25 +137,26 @@ int main(int argc, char **argv) {
     LOAD(fmi2FreeInstanceTYPE *, fmi2FreeInstance)
 
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
-    fmi2Component c = fmi2Instantiate("plant", fmi2CoSimulation, guid, resources, &cb,
-                                      fmi2False, fmi2False);
+    fmi2Component c = fmi2Instantiate(model, fmi2CoSimulation, guid, resources, &cb,
+                                      fmi2False, logging ? fmi2True : fmi2False);
     if (!c) {
-        fprintf(stderr, "pmlm_host: fmi2Instantiate failed\n");
+        fprintf(stderr, "pmlm_host: fmi2Instantiate failed (fmuResourceLocation %s)\n",
+                resources);
         return 5;
     }
     CHECK(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2True, steps * h));
     CHECK(fmi2EnterInitializationMode(c));
     CHECK(fmi2ExitInitializationMode(c));
     double y = 0.0;
-    CHECK(fmi2GetReal(c, &vr_y, 1, &y));
+    CHECK(fmi2GetReal(c, &vr_out, 1, &y));
     printf("%.17g %.17g %.17g\n", 0.0, 0.0, y);
     const double two_pi = 6.283185307179586;
     for (long k = 0; k < steps; ++k) {
         double t = k * h;
-        double v = amp * sin(two_pi * freq * t);
-        CHECK(fmi2SetReal(c, &vr_v, 1, &v));
+        double v = has_in ? amp * sin(two_pi * freq * t) : 0.0;
+        if (has_in) CHECK(fmi2SetReal(c, &vr_in, 1, &v));
         CHECK(fmi2DoStep(c, t, h, fmi2True));
-        CHECK(fmi2GetReal(c, &vr_y, 1, &y));
+        CHECK(fmi2GetReal(c, &vr_out, 1, &y));
         printf("%.17g %.17g %.17g\n", t + h, v, y);
     }
     CHECK(fmi2Terminate(c));
