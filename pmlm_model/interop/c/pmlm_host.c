@@ -5,7 +5,8 @@
  * drive one real input with v(t) = V sin(2 pi f t), step it, print t, v, y per step
  * (y: one real output).
  *
- *   pmlm_host [-l] FMU_DIR MODEL GUID FORM STEPS H VR_IN VR_OUT [V F]
+ *   pmlm_host [-l] [-r VR=REAL]... [-S VR=TEXT]... FMU_DIR MODEL GUID FORM STEPS H VR_IN VR_OUT
+ *             [V F]
  *
  * FMU_DIR  the unzipped FMU (an absolute path; binaries/linux64/MODEL.so, resources/)
  * MODEL    the modelIdentifier; GUID the guid attribute of its modelDescription.xml
@@ -21,6 +22,7 @@
  * VR_OUT   value reference of the printed real output
  * V, F     amplitude and frequency (Hz) of the input, default 10, 5
  * -l       instantiate with loggingOn = fmi2True
+ * -r, -S   set a real / string parameter in initialization mode (fmi2SetReal/String)
  *
  * Build:  cc -std=c99 -I<fmpy>/c-code pmlm_host.c -ldl -lm -o pmlm_host
  * Nothing else is needed: the FMU's binary finds a Python by itself (see docs/interop.md).
@@ -81,16 +83,32 @@ static void escape(const char *p, char *out, size_t n) {
     out[j] = 0;
 }
 
+#define MAX_SETS 32
+
 int main(int argc, char **argv) {
-    int logging = 0;
-    if (argc > 1 && strcmp(argv[1], "-l") == 0) {
-        logging = 1;
+    int logging = 0, nsets = 0;
+    char kinds[MAX_SETS];
+    const char *sets[MAX_SETS];
+    const char *prog = argv[0];
+    while (argc > 1 && argv[1][0] == '-' && argv[1][1] && !argv[1][2]) {
+        char o = argv[1][1];
+        if (o == 'l') {
+            logging = 1;
+        } else if ((o == 'r' || o == 'S') && argc > 2 && nsets < MAX_SETS &&
+                   strchr(argv[2], '=')) {
+            kinds[nsets] = o;
+            sets[nsets++] = argv[2];
+            ++argv;
+            --argc;
+        } else {
+            break;
+        }
         ++argv;
         --argc;
     }
     if (argc < 9) {
-        fprintf(stderr, "usage: %s [-l] FMU_DIR MODEL GUID FORM STEPS H VR_IN VR_OUT [V F]\n",
-                argv[0]);
+        fprintf(stderr, "usage: %s [-l] [-r VR=REAL]... [-S VR=TEXT]... FMU_DIR MODEL GUID "
+                "FORM STEPS H VR_IN VR_OUT [V F]\n", prog);
         return 2;
     }
     const char *dir = argv[1], *model = argv[2], *guid = argv[3], *form = argv[4];
@@ -131,6 +149,7 @@ int main(int argc, char **argv) {
     LOAD(fmi2EnterInitializationModeTYPE *, fmi2EnterInitializationMode)
     LOAD(fmi2ExitInitializationModeTYPE *, fmi2ExitInitializationMode)
     LOAD(fmi2SetRealTYPE *, fmi2SetReal)
+    LOAD(fmi2SetStringTYPE *, fmi2SetString)
     LOAD(fmi2GetRealTYPE *, fmi2GetReal)
     LOAD(fmi2DoStepTYPE *, fmi2DoStep)
     LOAD(fmi2TerminateTYPE *, fmi2Terminate)
@@ -146,6 +165,16 @@ int main(int argc, char **argv) {
     }
     CHECK(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2True, steps * h));
     CHECK(fmi2EnterInitializationMode(c));
+    for (int i = 0; i < nsets; ++i) {
+        fmi2ValueReference vr = (fmi2ValueReference)strtoul(sets[i], NULL, 10);
+        const char *text = strchr(sets[i], '=') + 1;
+        if (kinds[i] == 'r') {
+            double x = strtod(text, NULL);
+            CHECK(fmi2SetReal(c, &vr, 1, &x));
+        } else {
+            CHECK(fmi2SetString(c, &vr, 1, &text));
+        }
+    }
     CHECK(fmi2ExitInitializationMode(c));
     double y = 0.0;
     CHECK(fmi2GetReal(c, &vr_out, 1, &y));
