@@ -1,8 +1,10 @@
-"""The FMUs under other importers and hosts: an altered pmlm_model in the host, libcosim."""
+"""The FMUs under other importers and hosts: an altered pmlm_model in the host, libcosim,
+fmusim (when built)."""
 
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -102,3 +104,61 @@ def test_libcosim_runs_the_plant_like_fmpy(fmus):
     assert got["y"] != 0.01  # it moved
     for k in ref:
         assert abs(got[k] - ref[k]) <= 1e-12, (k, got[k], ref[k])
+
+
+# -- fmusim (modelica/Reference-FMUs), a C importer that is not ours ---------------------
+
+#: per FMU: the start values given to both importers
+FMUSIM_START = {
+    "PMLMPlant": {"v": 10.0},
+    "RobustBoundedController": {"y": 0.001},
+    "Trajectory": {},
+    "Disturbance": {"start_times": "0.01,0.025", "width": 0.008, "amplitude": 50.0},
+}
+
+
+def fmusim() -> str:
+    """The fmusim executable: $PMLM_FMUSIM, or fmusim on PATH (skip if neither)."""
+    exe = os.environ.get("PMLM_FMUSIM") or shutil.which("fmusim")
+    if not exe or not os.access(exe, os.X_OK):
+        pytest.skip("fmusim (the C importer of modelica/Reference-FMUs) is not built here: "
+                    "set PMLM_FMUSIM to its path to run this test")
+    return exe
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="the linux64 binary only")
+@pytest.mark.parametrize("name", list(FMUSIM_START))
+def test_fmusim_runs_each_fmu_with_no_environment_like_fmpy(fmus, tmp_path, name):
+    """fmusim, started with an empty environment (no LD_PRELOAD, no PATH, no Python
+    variable), from a folder with a space and a non-ASCII character: every output equals
+    fmpy's (|d| <= 1e-12 times the output's scale; fmusim prints 16 digits)."""
+    import numpy as np
+    from fmpy import simulate_fmu
+
+    exe = fmusim()
+    odd = tmp_path / "x y" / "jürgen"
+    odd.mkdir(parents=True)
+    fmu = odd / f"{name}.fmu"
+    shutil.copyfile(fmus[name], fmu)
+    start = FMUSIM_START[name]
+    args = [exe, "--interface-type", "cs", "--stop-time", "0.04", "--output-interval", "0.001"]
+    for k, v in start.items():
+        args += ["--start-value", k, str(v)]
+    out = odd / "result ü.csv"
+    p = subprocess.run([*args, "--output-file", str(out), str(fmu)], capture_output=True,
+                       text=True, timeout=120, env={}, cwd=odd)
+    assert p.returncode == 0, (p.returncode, p.stdout[-1000:], p.stderr[-2000:])
+    got = np.genfromtxt(out, delimiter=",", names=True, deletechars="")
+    ref = simulate_fmu(str(fmus[name]), stop_time=0.04, step_size=0.001,
+                       output_interval=0.001, start_values=start)
+    assert len(got) == len(ref) == 41
+    names = [n for n in ref.dtype.names if n != "time"]
+    assert names and set(names) <= set(got.dtype.names)
+    assert np.allclose(got["time"], ref["time"], rtol=0, atol=1e-12)
+    nonzero = False
+    for n in names:
+        scale = max(1.0, float(np.abs(ref[n]).max()))
+        d = float(np.abs(got[n] - ref[n]).max())
+        assert d <= 1e-12 * scale, (name, n, d)
+        nonzero |= bool(np.abs(ref[n]).max() > 0)
+    assert nonzero
