@@ -179,15 +179,14 @@ def c_host(fmus, tmp_path_factory) -> list[str]:
         zf.extractall(d / "PMLMPlant")
     md = read_model_description(str(fmus["PMLMPlant"]))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    return [str(exe), str(d / "PMLMPlant"), md.guid, str(vr["v"]), str(vr["y"]), "200", "1e-3",
-            "10", "5"]
+    return [str(exe), str(d / "PMLMPlant"), "PMLMPlant", md.guid, "uri", "200", "1e-3",
+            str(vr["v"]), str(vr["y"]), "10", "5"]
 
 
 def _run_host(host: list[str], lib: Path) -> str:
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH")}
-    env["LD_PRELOAD"] = str(lib)
-    r = subprocess.run(host, env=env, capture_output=True, text=True, timeout=120)
+    """The C host with an empty environment but PMLM_LIBPYTHON naming the Python to use."""
+    r = subprocess.run(host, env={"PMLM_LIBPYTHON": str(lib)}, capture_output=True, text=True,
+                       timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
     return r.stdout
 

@@ -162,3 +162,28 @@ def test_fmusim_runs_each_fmu_with_no_environment_like_fmpy(fmus, tmp_path, name
         assert d <= 1e-12 * scale, (name, n, d)
         nonzero |= bool(np.abs(ref[n]).max() > 0)
     assert nonzero
+
+
+def test_build_without_execution_tool_flag(fmus, tmp_path):
+    """``pmlm build --no-execution-tool``: needsExecutionTool="false", its own GUID, the
+    documentation says so, and the FMU runs as the default build does."""
+    import zipfile
+
+    from fmpy import read_model_description, simulate_fmu
+
+    dest = tmp_path / "noexec"
+    p = subprocess.run([sys.executable, "-m", "pmlm_model.cli", "build", "--no-execution-tool",
+                        "--dest", str(dest), "Trajectory"], capture_output=True, text=True,
+                       timeout=300, cwd=REPO)
+    assert p.returncode == 0, p.stderr
+    fmu = dest / "Trajectory.fmu"
+    md, ref_md = read_model_description(str(fmu)), read_model_description(str(fmus["Trajectory"]))
+    assert md.coSimulation.needsExecutionTool is False
+    assert ref_md.coSimulation.needsExecutionTool is True
+    assert md.guid != ref_md.guid
+    with zipfile.ZipFile(fmu) as zf:
+        deps = zf.read("documentation/externalDependencies.txt").decode()
+    assert 'needsExecutionTool="false"' in deps and "still needs a Python" in deps
+    got = simulate_fmu(str(fmu), stop_time=0.05, step_size=1e-3)
+    ref = simulate_fmu(str(fmus["Trajectory"]), stop_time=0.05, step_size=1e-3)
+    assert got.tolist() == ref.tolist()

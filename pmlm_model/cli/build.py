@@ -21,7 +21,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         return bad_input(exc)
     try:
-        paths = build_fmus(args.names or None, dest=args.dest)
+        paths = build_fmus(args.names or None, dest=args.dest,
+                           needs_execution_tool=not args.no_execution_tool)
     except BuildError as exc:
         error(exc)
         return EXIT_FAIL
@@ -36,4 +37,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dest", default=None,
                    help="output folder (default: the per-user cache, "
                         "~/.cache/pmlm-model/fmus/<digest>/ on Linux)")
+    p.add_argument("--no-execution-tool", action="store_true",
+                   help='write needsExecutionTool="false" (for importers that refuse the '
+                        "flag, e.g. PyFMI); the FMUs still need a Python 3.10+ on the "
+                        "machine (docs/fmus.md); default folder: the cache's "
+                        "no-execution-tool/")
     p.set_defaults(func=_cmd_build)

@@ -373,15 +373,22 @@ def _zip_bytes(files: dict[str, bytes]) -> bytes:
     return buf.getvalue()
 
 
-def _build_one(name: str, digest: str, dest: Path) -> Path:
+#: what the GUID of a needsExecutionTool="false" build derives from besides the digest
+_NO_EXECUTION_TOOL = ":needsExecutionTool=false"
+
+
+def _build_one(name: str, digest: str, dest: Path, needs_execution_tool: bool = True) -> Path:
     stamp = digest[:12]
     resources, module = _resources(stamp, name)
     root, table = _slave_xml(resources, module, name, stamp)
     files = {f"resources/{k}": v for k, v in resources.items()}
-    files["modelDescription.xml"] = _complete_xml(root, table, name, _guid(digest, name))
+    guid = _guid(digest if needs_execution_tool else digest + _NO_EXECUTION_TOOL, name)
+    if not needs_execution_tool:  # pmlm build --no-execution-tool (docs/fmus.md)
+        root.find("CoSimulation").set("needsExecutionTool", "false")
+    files["modelDescription.xml"] = _complete_xml(root, table, name, guid)
     from .docs import documentation
 
-    files.update(documentation(name, _guid(digest, name)))
+    files.update(documentation(name, guid, needs_execution_tool))
     for f, plat, suffix in _binaries():
         files[f"binaries/{plat}/{name}{suffix}"] = f.read_bytes()
     data = _zip_bytes(files)
@@ -413,17 +420,24 @@ def _check_names(names: Iterable[str] | None) -> list[str]:
     return out
 
 
-def build_fmus(names: list[str] | None = None, dest: str | Path | None = None) -> list[Path]:
+def build_fmus(names: list[str] | None = None, dest: str | Path | None = None,
+               needs_execution_tool: bool = True) -> list[Path]:
     """Build the named FMUs (default: all four) into ``dest`` (default: the user cache).
 
     Returns the FMU paths. Raises BuildError if an FMU fails fmpy validation.
     The same sources always give byte-identical files.
+    ``needs_execution_tool=False`` writes needsExecutionTool="false" (for importers that
+    refuse the flag; the FMU still needs a Python, see externalDependencies.txt), with
+    its own GUID; its default ``dest`` is the cache's ``no-execution-tool`` subfolder.
     """
     names = _check_names(names)
-    dest = Path(dest) if dest is not None else default_dest()
+    if dest is not None:
+        dest = Path(dest)
+    else:
+        dest = default_dest() if needs_execution_tool else default_dest() / "no-execution-tool"
     dest.mkdir(parents=True, exist_ok=True)
     digest = source_stamp()
-    return [_build_one(n, digest, dest) for n in names]
+    return [_build_one(n, digest, dest, needs_execution_tool) for n in names]
 
 
 _GUID_RE = re.compile(rb'\sguid="([^"]*)"')

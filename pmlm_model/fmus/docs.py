@@ -1,13 +1,15 @@
 """The ``documentation/`` folder of every FMU: what it needs, and its variables.
 
 FMI 2.0.3 (section 2.3, "needsExecutionTool") asks an FMU that needs a tool to run
-to say so in ``documentation/externalDependencies.{txt|html}``; a pythonfmu FMU needs
-a Python 3 interpreter in the host process. ``documentation/index.html`` is the
-FMU's own page: its description, equations and variable table, generated from its
-interface table (pmlm_model.interfaces), as docs/fmus.md's tables are.
+to say so in ``documentation/externalDependencies.{txt|html}``; these FMUs need a
+CPython 3.10+ with a shared library, which the linux64 binary finds by itself.
+``documentation/index.html`` is the FMU's own page: its description, equations and
+variable table, generated from its interface table (pmlm_model.interfaces), as
+docs/fmus.md's tables are.
 
 Both files are deterministic (no dates, no paths of the build machine), so the FMU
-stays byte-reproducible; this module is one of the build's hashed inputs.
+stays byte-reproducible; this module is one of the build's hashed inputs. (The build
+machine's interpreter path is in resources/pmlm_python.txt, see fmus.native.)
 """
 
 from __future__ import annotations
@@ -17,58 +19,87 @@ import html
 from ..interfaces import INTERFACES
 from ..interfaces.text import bound_text, equations, start_text
 
-__all__ = ["TESTED_PYTHONS", "documentation", "external_dependencies", "index_html"]
+__all__ = ["TESTED_PYTHONS", "WIN64_DLLS", "documentation", "external_dependencies",
+           "index_html"]
 
 #: The oldest CPython the FMUs' Python code supports (the package's requires-python).
 MIN_PYTHON = "3.10"
 #: CPython minor versions the FMUs were run with (tests/test_fmu_cache.py runs the C
-#: host with each one it finds).
+#: host with each one it finds, named by PMLM_LIBPYTHON).
 TESTED_PYTHONS = ("3.10", "3.11", "3.12", "3.13")
 
 
-def external_dependencies(name: str) -> str:
+#: What pythonfmu 0.7.0's win64 DLL imports (objdump -p), besides Windows' own DLLs.
+WIN64_DLLS = ("python3.dll", "MSVCP140.dll", "VCRUNTIME140.dll", "VCRUNTIME140_1.dll")
+
+
+def external_dependencies(name: str, needs_execution_tool: bool = True) -> str:
     """documentation/externalDependencies.txt of FMU ``name``."""
     from pythonfmu import __version__ as pythonfmu_version
 
     tested = ", ".join(TESTED_PYTHONS[:-1]) + f" and {TESTED_PYTHONS[-1]}"
-    title = f'{name}: external dependencies (FMI 2.0.3, needsExecutionTool="true")'
+    flag = "true" if needs_execution_tool else "false"
+    title = f'{name}: external dependencies (FMI 2.0.3, needsExecutionTool="{flag}")'
+    note = "" if needs_execution_tool else """
+This copy was built with needsExecutionTool="false" (pmlm build --no-execution-tool)
+for importers that refuse the flag. It still needs a Python interpreter, as below.
+"""
     return f"""\
 {title}
 {"=" * len(title)}
-
-This FMU runs Python code. It was made with pythonfmu {pythonfmu_version}, whose
-binaries (binaries/linux64, binaries/win64) contain no Python interpreter: they
-call the Python C API of the process that loads the FMU.
+{note}
+This FMU runs Python code (a pythonfmu {pythonfmu_version} Fmi2Slave, in resources/).
+Its binaries contain no Python interpreter: they find one when the FMU is
+instantiated (linux64) or take the one of the host process (win64).
 
 What it needs
 -------------
-- A CPython 3 interpreter in the host process, version {MIN_PYTHON} or newer.
-  Tested on Linux x86_64 with CPython {tested}: a C host (dlopen, libpython
-  preloaded) gives bit-identical results with each; fmpy and libcosim hosts on 3.11.
-  The win64 binary is pythonfmu's prebuilt one; it was not run on Windows here.
-- Nothing beyond the Python standard library. The model code, the equations and
-  pythonfmu's runtime are inside resources/, under private module names; the FMU
-  installs nothing and does not use the host's installed packages.
+- A CPython 3 interpreter, version {MIN_PYTHON} or newer, built with a shared library
+  (libpython3.X.so.1.0 on Linux, python3.dll on Windows; the python.org, Debian,
+  Ubuntu, Fedora and pyenv builds have one). Nothing beyond the Python standard
+  library: the model code, the equations and pythonfmu's runtime are inside
+  resources/, under private module names; the FMU installs nothing and does not use
+  the host's installed packages.
+  Tested on Linux x86_64 with CPython {tested} (bit-identical results); fmpy,
+  libcosim, fmusim and a C host on 3.11.
+- linux64 (binaries/linux64/{name}.so): glibc 2.17 or newer (RHEL/CentOS 7, Ubuntu
+  14.04 and later); needs only libc.so.6 and libdl.so.2, no C++ runtime.
+- win64 (binaries/win64/{name}.dll): pythonfmu {pythonfmu_version}'s prebuilt DLL, not run on
+  Windows here. It imports {", ".join(WIN64_DLLS)} and the
+  Universal CRT (api-ms-win-crt-*.dll, part of Windows 10 and later). CPython's
+  installer puts python3.dll, python3X.dll and VCRUNTIME140(_1).dll in its folder;
+  MSVCP140.dll comes with the Microsoft Visual C++ 2015-2022 Redistributable (x64).
 
-Loading it
-----------
-- Python hosts (fmpy, libcosimpy, ...): nothing to do; the FMU uses the host's
-  interpreter.
-- Non-Python hosts on Linux: preload the shared libpython of a CPython 3.X:
+Loading it on Linux
+-------------------
+Nothing to set in most cases. The binary uses the first Python it finds of:
+  1. an interpreter already in the process (fmpy, libcosimpy, any Python host);
+  2. PMLM_LIBPYTHON=/path/to/libpython3.X.so.1.0, or PMLM_PYTHON=/path/to/python3
+     (an interpreter, asked for its shared library; a virtual environment's works);
+  3. the interpreter that built the FMU (resources/pmlm_python.txt), if present;
+  4. python3, then python, on PATH (the system's default path if PATH is unset);
+  5. libpython3.14 ... libpython3.10.so.1.0 on the dynamic loader's search path.
+If none is found, fmi2Instantiate fails and logs what it tried and what to set.
+A Python started by the FMU uses that interpreter's own prefix (PYTHONHOME, if set,
+wins) and no signal handlers, and stays until the process ends.
+The old way still works as a fallback: preloading a libpython,
 
-      LD_PRELOAD=/path/to/libpython3.X.so.1.0 <host> ...
+    LD_PRELOAD=/path/to/libpython3.X.so.1.0 <host> ...
 
-  The library (libpython3.X.so.1.0) is in the folder printed by
+makes it "an interpreter already in the process".
 
-      python3 -c "import sysconfig; print(sysconfig.get_config_var('LIBDIR'))"
+Loading it on Windows
+---------------------
+Python hosts: nothing to do. Other hosts: the DLL imports python3.dll (which
+forwards to python3X.dll): put the folder of a CPython 3 installation, which holds
+python3.dll and python3X.dll, on PATH before starting the host; if the embedded
+interpreter cannot find its standard library, set PYTHONHOME to that folder.
 
-  (a Python built without --enable-shared has none). Without the preload the
-  binary fails to load with "undefined symbol: _Py_NoneStruct" or similar.
-- Non-Python hosts on Windows: the DLL imports python3.dll (which forwards to
-  python3X.dll): put the folder of a CPython 3 installation, which holds
-  python3.dll and python3X.dll, on PATH before starting the host.
-- If the embedded interpreter cannot find its standard library, set PYTHONHOME
-  to the prefix of that Python.
+Messages
+--------
+Messages of status fmi2Error and fmi2Fatal reach the importer's logger whatever
+loggingOn says (linux64); the others only with logging on. They are printf formats
+as FMI 2.0 says: a '%' in the text is written '%%'.
 """
 
 
@@ -107,7 +138,7 @@ td, th {{ border: 1px solid #bbb; padding: 0.2em 0.5em; text-align: left; }}
 <h1>{html.escape(name)}</h1>
 <p>{html.escape(module.DESCRIPTION)}</p>
 <p>FMI 2.0 co-simulation FMU, GUID <code>{html.escape(guid)}</code>. It runs Python code and
-needs a Python 3 interpreter in the host: see
+needs a CPython 3.10+ on the machine (on Linux the FMU finds it by itself): see
 <a href="externalDependencies.txt">externalDependencies.txt</a>.
 Default experiment: start {start:g} s, stop {stop:g} s, step {step:g} s.</p>
 {eq_html}<h2>Variables</h2>
@@ -122,9 +153,11 @@ Default experiment: start {start:g} s, stop {stop:g} s, step {step:g} s.</p>
 """
 
 
-def documentation(name: str, guid: str) -> dict[str, bytes]:
+def documentation(name: str, guid: str,
+                  needs_execution_tool: bool = True) -> dict[str, bytes]:
     """The FMU's documentation/ members: archive name -> bytes."""
+    deps = external_dependencies(name, needs_execution_tool)
     return {
-        "documentation/externalDependencies.txt": external_dependencies(name).encode("utf-8"),
+        "documentation/externalDependencies.txt": deps.encode("utf-8"),
         "documentation/index.html": index_html(name, guid).encode("utf-8"),
     }
