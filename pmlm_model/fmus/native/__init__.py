@@ -58,10 +58,14 @@ def libpython() -> Path | None:
 
 
 def python_hint() -> bytes:
-    """``executable=``, ``libpython=`` and ``home=`` lines for this interpreter."""
+    """``executable=``, ``libpython=`` and ``home=`` lines for this interpreter.
+
+    A virtual environment's base interpreter is named (the binary loads its libpython
+    and needs no package of the venv), so every venv of one Python writes the same
+    file and the FMU bytes do not depend on which venv built them."""
     lib = libpython()
     lines = [
-        f"executable={sys.executable}",
+        f"executable={getattr(sys, '_base_executable', None) or sys.executable}",
         f"libpython={lib or ''}",
         f"home={sys.base_prefix}",
         f"version={sys.version_info[0]}.{sys.version_info[1]}",
