@@ -152,6 +152,23 @@ def test_bad_resource_locations_are_refused_with_a_message(odd):
         assert seen and seen[-1][0] == 3 and why.replace(b"%", b"%%") in seen[-1][1], seen
 
 
+def test_an_instance_name_that_is_not_utf8_is_accepted(odd):
+    """Instance names are bytes: a Latin-1 name (not valid UTF-8) still instantiates."""
+    lib = ctypes.CDLL(str(odd["dirs"]["Trajectory"] / "binaries/linux64/Trajectory.so"))
+    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+    seen = []
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, st, cat, msg: seen.append(inst))
+    lib.fmi2Instantiate.restype = ctypes.c_void_p
+    res = (odd["dirs"]["Trajectory"] / "resources").as_uri().encode()
+    c = lib.fmi2Instantiate(b"caf\xe9", 1, odd["mds"]["Trajectory"].guid.encode(), res,
+                            ctypes.byref(cb), 0, 1)
+    assert c is not None, seen
+    assert seen and set(seen) == {b"caf\xe9"}  # the logger gets the name as it was given
+    lib.fmi2FreeInstance(ctypes.c_void_p(c))
+
+
 def test_fmpy_runs_each_fmu_from_an_odd_folder(odd, fmus):
     """fmpy passes file:///... with %20 and %C3%BC: pythonfmu 0.7.0's wrapper fails there."""
     from fmpy import simulate_fmu

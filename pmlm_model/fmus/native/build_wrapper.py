@@ -177,6 +177,9 @@ def main(argv: list[str] | None = None) -> int:
                   f"{recorded.get('sha256')}\n{'identical' if same else 'DIFFERENT'} "
                   f"({entry['compiler']}, {entry['target']}); needs {entry['needed']}, "
                   f"glibc <= {entry.get('glibc_max')}")
+            if not same and entry["compiler"] != recorded.get("compiler"):
+                print(f"(the shipped binary was built with {recorded.get('compiler')}: "
+                      "install that zig version to compare)")
             return 0 if same else 1
         out = args.out or shipped
         entry = build(args.platform, out)

@@ -910,7 +910,8 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
     if (functions) c->cb = *functions;
     c->last_successful_time = NAN;
     PyGILState_STATE gs = P.PyGILState_Ensure();
-    PyObject *args = tuple_of(3, P.PyUnicode_FromString(name),
+    /* bytes -> str with surrogateescape: any instance name or path decodes */
+    PyObject *args = tuple_of(3, P.PyUnicode_DecodeFSDefault(name),
                               P.PyUnicode_DecodeFSDefault(resources),
                               P.PyLong_FromLong(visible ? 1 : 0));
     c->inst = P.PyObject_CallObject(g_instance_class, args);
