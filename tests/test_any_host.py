@@ -90,8 +90,9 @@ def run_host(cmd: list[str], env: dict | None = None) -> list[tuple[float, float
     return [tuple(map(float, ln.split())) for ln in p.stdout.splitlines()]
 
 
-def fmpy_rows(fmu: Path, name: str) -> list[tuple[float, float, float]]:
-    """The same run through fmpy (FMU2Slave), from fmpy's own extraction folder."""
+def fmpy_rows(fmu: Path, name: str, inputs: list[float]) -> list[tuple[float, float, float]]:
+    """The same run through fmpy (FMU2Slave), from fmpy's own extraction folder, with the
+    input values the C host applied (its sin is C arithmetic: checked to rounding)."""
     from fmu_util import Slave
 
     inp, amp, out = DRIVE[name]
@@ -100,7 +101,9 @@ def fmpy_rows(fmu: Path, name: str) -> list[tuple[float, float, float]]:
         rows = [(0.0, 0.0, s.get(out))]
         for k in range(STEPS):
             t = k * H
-            v = amp * math.sin(6.283185307179586 * FREQ * t) if inp else 0.0
+            v = inputs[k]
+            assert v == pytest.approx(amp * math.sin(2.0 * math.pi * FREQ * t) if inp else 0.0,
+                                      rel=1e-12, abs=1e-12)
             if inp:
                 s.set(inp, v)
             s.t = t
@@ -121,7 +124,8 @@ def assert_same(got, ref, name):
 
 @pytest.mark.parametrize("name", list(DRIVE))
 def test_c_host_runs_each_fmu_with_each_uri_form_and_no_environment(odd, fmus, name):
-    ref = fmpy_rows(fmus[name], name)
+    first = run_host(host_cmd(odd, name, FORMS[0]))
+    ref = fmpy_rows(fmus[name], name, [r[1] for r in first[1:]])
     assert len({r[2] for r in ref}) > 1  # the output moves
     for form in FORMS:
         assert_same(run_host(host_cmd(odd, name, form)), ref, f"{name} {form}")
