@@ -115,6 +115,12 @@ static struct {
     long (*PyLong_AsLong)(PyObject *);
     PyObject *(*PyFloat_FromDouble)(double);
     int (*PyObject_IsTrue)(PyObject *);
+    PyObject *(*PyList_New)(Py_ssize_t);
+    int (*PyList_SetItem)(PyObject *, Py_ssize_t, PyObject *);
+    PyObject *(*PySequence_GetItem)(PyObject *, Py_ssize_t);
+    Py_ssize_t (*PyObject_Size)(PyObject *);
+    PyObject *(*PyLong_FromUnsignedLong)(unsigned long);
+    double (*PyFloat_AsDouble)(PyObject *);
     PyObject *(*PyObject_Repr)(PyObject *);
     PyObject *(*PyDict_New)(void);
     PyObject *(*PyDict_GetItemString)(PyObject *, const char *);
@@ -134,7 +140,8 @@ static struct {
     X(PyBytes_Size) X(PyUnicode_FromString) X(PyUnicode_DecodeFSDefault)              \
     X(PyUnicode_AsUTF8String) X(PyLong_FromLong) X(PyLong_AsLong) X(PyFloat_FromDouble) \
     X(PyObject_IsTrue) X(PyObject_Repr) X(PyDict_New) X(PyDict_GetItemString)         \
-    X(PyErr_Occurred) X(PyErr_Fetch) X(PyErr_Clear)
+    X(PyErr_Occurred) X(PyErr_Fetch) X(PyErr_Clear) X(PyList_New) X(PyList_SetItem)      \
+    X(PySequence_GetItem) X(PyObject_Size) X(PyLong_FromUnsignedLong) X(PyFloat_AsDouble)
 
 /* The Python half of the wrapper: finds the slave class, converts values, drains and
  * filters the slave's log queue. Run once per process (per loaded copy of this binary). */
@@ -205,12 +212,6 @@ static const char ADAPTER[] =
     "    def terminate(self):\n"
     "        self.slave.terminate()\n"
     "\n"
-    "    def step(self, t, h):\n"
-    "        return bool(self.slave.do_step(t, h))\n"
-    "\n"
-    "    def get_real(self, vr):\n"
-    "        return array.array('d', self.slave.get_real(list(array.array('I', vr)))).tobytes()\n"
-    "\n"
     "    def get_integer(self, vr):\n"
     "        v = self.slave.get_integer(list(array.array('I', vr)))\n"
     "        return array.array('i', [int(x) for x in v]).tobytes()\n"
@@ -222,9 +223,6 @@ static const char ADAPTER[] =
     "    def get_string(self, vr):\n"
     "        v = self.slave.get_string(list(array.array('I', vr)))\n"
     "        return tuple(str(x).encode('utf-8') for x in v)\n"
-    "\n"
-    "    def set_real(self, vr, values):\n"
-    "        self.slave.set_real(list(array.array('I', vr)), list(array.array('d', values)))\n"
     "\n"
     "    def set_integer(self, vr, values):\n"
     "        self.slave.set_integer(list(array.array('I', vr)), list(array.array('i', values)))\n"
@@ -773,6 +771,14 @@ static void log_error(Comp *c, fmi2Status s, const char *msg) {
 
 /* Forward the slave's queued messages (already filtered by the adapter). GIL held. */
 static void forward_logs(Comp *c) {
+    /* the common case, nothing queued: no Python call */
+    PyObject *slave = P.PyObject_GetAttrString(c->inst, "slave");
+    PyObject *q = slave ? P.PyObject_GetAttrString(slave, "log_queue") : NULL;
+    Py_ssize_t queued = q ? P.PyObject_Size(q) : -1;
+    if (q) P.Py_DecRef(q);
+    if (slave) P.Py_DecRef(slave);
+    if (queued == 0) return;
+    P.PyErr_Clear();
     PyObject *fn = P.PyObject_GetAttrString(c->inst, "drain");
     PyObject *msgs = fn ? P.PyObject_CallObject(fn, NULL) : NULL;
     if (fn) P.Py_DecRef(fn);
@@ -1040,11 +1046,66 @@ static fmi2Status set_values(Comp *c, const char *name, const char *what,
     return r ? fmi2OK : fmi2Error;
 }
 
+/* The hot path (a master's per-step getReal/setReal): the slave's get_real/set_real
+ * called directly with lists built here, as pythonfmu's wrapper does. GIL held. */
+static PyObject *vr_list(const fmi2ValueReference vr[], size_t nvr) {
+    PyObject *l = P.PyList_New((Py_ssize_t)nvr);
+    for (size_t i = 0; l && i < nvr; ++i)
+        P.PyList_SetItem(l, (Py_ssize_t)i, P.PyLong_FromUnsignedLong(vr[i]));
+    return l;
+}
+
+static PyObject *slave_call(Comp *c, const char *method, const char *what, PyObject *args) {
+    PyObject *slave = P.PyObject_GetAttrString(c->inst, "slave");
+    PyObject *fn = slave ? P.PyObject_GetAttrString(slave, method) : NULL;
+    PyObject *r = fn ? P.PyObject_CallObject(fn, args) : NULL;
+    if (fn) P.Py_DecRef(fn);
+    if (slave) P.Py_DecRef(slave);
+    if (args) P.Py_DecRef(args);
+    if (!r) {
+        Buf msg = {0};
+        exception_text(what, &msg);
+        forward_logs(c);
+        log_error(c, fmi2Error, msg.s ? msg.s : "Python exception");
+        free(msg.s);
+        return NULL;
+    }
+    forward_logs(c);
+    return r;
+}
+
 EXPORT fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                               fmi2Real value[]) {
     COMP(comp);
-    return get_values(c, "get_real", "[getReal] PyObject_CallMethod", vr, nvr, value,
-                      sizeof *value);
+    if (nvr == 0) return fmi2OK;
+    PyGILState_STATE gs = P.PyGILState_Ensure();
+    const char *what = "[getReal] PyObject_CallMethod";
+    PyObject *r = slave_call(c, "get_real", what, tuple_of(1, vr_list(vr, nvr)));
+    fmi2Status s = fmi2Error;
+    if (r) {
+        if (P.PyObject_Size(r) == (Py_ssize_t)nvr) {
+            s = fmi2OK;
+            for (size_t i = 0; i < nvr; ++i) {
+                PyObject *item = P.PySequence_GetItem(r, (Py_ssize_t)i);
+                value[i] = item ? P.PyFloat_AsDouble(item) : 0.0;
+                if (item) P.Py_DecRef(item);
+            }
+            if (P.PyErr_Occurred()) {
+                Buf msg = {0};
+                exception_text(what, &msg);
+                log_error(c, fmi2Error, msg.s ? msg.s : "Python exception");
+                free(msg.s);
+                s = fmi2Error;
+            }
+        } else {
+            P.PyErr_Clear();
+            log_error(c, fmi2Error, "the slave returned a different number of values than "
+                                    "value references");
+        }
+        P.Py_DecRef(r);
+    }
+    P.PyGILState_Release(gs);
+    return s;
 }
 
 EXPORT fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[],
@@ -1090,8 +1151,16 @@ EXPORT fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[
 EXPORT fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                               const fmi2Real value[]) {
     COMP(comp);
-    return set_values(c, "set_real", "[setReal] PyObject_CallMethod", vr, nvr, value,
-                      sizeof *value);
+    if (nvr == 0) return fmi2OK;
+    PyGILState_STATE gs = P.PyGILState_Ensure();
+    PyObject *vals = P.PyList_New((Py_ssize_t)nvr);
+    for (size_t i = 0; vals && i < nvr; ++i)
+        P.PyList_SetItem(vals, (Py_ssize_t)i, P.PyFloat_FromDouble(value[i]));
+    PyObject *r = slave_call(c, "set_real", "[setReal] PyObject_CallMethod",
+                             tuple_of(2, vr_list(vr, nvr), vals));
+    if (r) P.Py_DecRef(r);
+    P.PyGILState_Release(gs);
+    return r ? fmi2OK : fmi2Error;
 }
 
 EXPORT fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[],
@@ -1256,9 +1325,9 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPo
     (void)noSetFMUStatePriorToCurrentPoint;
     COMP(comp);
     PyGILState_STATE gs = P.PyGILState_Ensure();
-    PyObject *r = call(c, "step", "[doStep] PyObject_CallMethod",
-                       tuple_of(2, P.PyFloat_FromDouble(currentCommunicationPoint),
-                                P.PyFloat_FromDouble(communicationStepSize)));
+    PyObject *r = slave_call(c, "do_step", "[doStep] PyObject_CallMethod",
+                             tuple_of(2, P.PyFloat_FromDouble(currentCommunicationPoint),
+                                      P.PyFloat_FromDouble(communicationStepSize)));
     fmi2Status s = fmi2Error;
     if (r) {
         if (P.PyObject_IsTrue(r) > 0) {
