@@ -16,6 +16,7 @@ import ast
 import importlib.util
 import sys
 import zipfile
+import zlib
 from pathlib import Path
 
 from fmpy import platform, sharedLibraryExtension
@@ -102,5 +103,5 @@ def _check(path: Path) -> None:
                 raise FmuFileError(path, f"{binary} is not a {platform} shared library")
             if "resources/slavemodule.txt" in names:
                 _check_python_resources(path, zf, names)
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError) as exc:
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, zlib.error) as exc:
         raise FmuFileError(path, f"not a readable zip archive: {exc}") from None
