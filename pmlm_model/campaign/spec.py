@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Iterator
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -113,10 +115,10 @@ def parse_campaign(table: Any, sc: Scenario, src: str) -> CampaignSpec:
 
 def load_campaign(path: str | Path) -> tuple[Scenario, CampaignSpec]:
     """The scenario of ``path`` and its validated ``[campaign]`` table."""
-    from ..cosim.scenario import tomllib
+    from ..cosim.textfile import read_toml
 
     sc = load_scenario(path)
-    data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    data = read_toml(path, str(path))
     if "campaign" not in data:
         raise ScenarioError(str(path), "campaign", "a [campaign] table (pmlm campaign)")
     return sc, parse_campaign(data["campaign"], sc, str(path))
@@ -238,10 +240,15 @@ def draw_samples(sc: Scenario, spec: CampaignSpec, n: int, seed: int) -> list[di
     One generator, sample by sample in the table's order: sample i takes the same
     draws whatever n, so it is reproducible alone (``draw_sample``).
     """
+    return list(itertools.islice(iter_samples(sc, spec, seed), n))
+
+
+def iter_samples(sc: Scenario, spec: CampaignSpec, seed: int) -> Iterator[dict[str, Any]]:
+    """The samples of ``draw_samples`` one at a time, without end (a campaign of any
+    size draws sample i when it is about to run it)."""
     rng = np.random.default_rng(seed)
     base = {v.key: nominal(sc, v.key) for v in spec.vary}
-    out = []
-    for _ in range(n):
+    while True:
         sample: dict[str, Any] = {}
         for v in spec.vary:
             nom = base[v.key]
@@ -255,8 +262,7 @@ def draw_samples(sc: Scenario, spec: CampaignSpec, n: int, seed: int) -> list[di
                 vals = np.asarray(nom, dtype=float) + u
             sample[v.key] = tuple(float(x) for x in vals) if isinstance(nom, tuple) \
                 else float(vals[0])
-        out.append(sample)
-    return out
+        yield sample
 
 
 def to_sets(sample: dict[str, Any]) -> list[str]:
