@@ -5,7 +5,7 @@
     python benchmarks/soak.py --valgrind [--binary native|pythonfmu]
 
 Builds the four FMUs (``pmlm_model.fmus.builder.build_fmus``) into a temporary folder with
-the chosen linux64 wrapper in them (``native``: the patched one shipped in
+the chosen linux64 wrapper in them (``native``: the binary shipped in
 pmlm_model/fmus/native/; ``pythonfmu``: the installed pythonfmu's prebuilt one), plus the
 quickstart container FMU (``pmlm_model.interop.container``), then:
 

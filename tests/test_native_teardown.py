@@ -3,7 +3,7 @@
 pythonfmu 0.7.0's wrapper released its interpreter keep-alive twice at exit (once by
 the C++ static destructor, then again by the library destructor from _dl_fini), so a
 plain script that ran an FMU and ended was sometimes killed by SIGABRT. The FMUs use
-the patched wrapper of pmlm_model/fmus/native/. These tests run real user processes
+the plain-C binary of pmlm_model/fmus/native/ instead. These tests run real user processes
 (fmpy.simulate_fmu scripts, ``pmlm run``, the container FMU) and look at how they end.
 """
 
