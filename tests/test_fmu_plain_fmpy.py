@@ -4,28 +4,21 @@ against each refused parameter and input: it raises, with the FMU's message.
 A doStep or exitInitializationMode that can never succeed returns fmi2Error, which
 fmpy raises as FMICallException (fmi2Discard would read as "the FMU ended the
 simulation": rows up to there, no word). The reason reaches fmpy's logger (printed
-as ``[ERROR] ...``) only if the FMU's wrapper forwards error messages with debug
-logging off: pythonfmu 0.7.0's gates every message on loggingOn, so that assertion
-is an expected failure until the wrapper carries the log patch (``wrapper.json``
-lists it).
+as ``[ERROR] ...``) because the FMUs' own linux64 binary (pmlm_model/fmus/native)
+forwards error-category messages whatever loggingOn says; pythonfmu 0.7.0's binary
+gates every message on loggingOn.
 """
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
 
 import fmpy
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from pmlm_model.fmus import native
-
 FMI_ERROR = 3
-WRAPPER = json.loads((Path(native.__file__).parent / "wrapper.json").read_text("utf-8"))
-LOGS_ERRORS = any("log-errors" in name for name in WRAPPER["patches"])
 
 PARAMETERS = [
     ("PMLMPlant", {"m": -1.0}, "parameter m = -1.0 is invalid"),
@@ -48,9 +41,6 @@ def _simulate(path, capsys, **kw):
 
 
 def _check_message(printed: str, text: str) -> None:
-    if not LOGS_ERRORS and text not in printed:
-        pytest.xfail("the wrapper gates error messages on loggingOn (pythonfmu 0.7.0); "
-                     "the log patch forwards them")
     assert "[ERROR] " in printed and text in printed, printed
 
 
