@@ -183,6 +183,9 @@ class CheckItem(pytest.Item):
                               f"{result.error or 'completed'})")
         self.user_properties += [("value", _number(check.value)),
                                  ("limit", _number(check.limit))]
+        if check.passed is None:  # the run stopped first; its "completed" check fails
+            pytest.skip(f"{result.scenario.name}: check {check.name} not evaluated: the run "
+                        f"stopped at t = {result.t_end:.6g} s ({result.error})")
         if not check.passed:
             raise CheckFailed(
                 f"{result.scenario.name}: check {check.name} failed: value "

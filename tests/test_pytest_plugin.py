@@ -61,3 +61,30 @@ def test_inactive_unless_asked(tmp_path):
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "1 passed" in proc.stdout
+
+
+def test_checks_after_a_stopped_run_are_skipped_not_passed(fmus, tmp_path):
+    """The plant's mass m(t) = 1 + 2 sin(10 t) turns non-positive at t = 0.367 s: the run
+    stops there (fmi2Error), "completed" fails and the checks the rest of the run would
+    decide (rmse, settling time) are skipped, not passed."""
+    mass = "parameters = { y0 = 0.0, m = 1.0, dm_amp = 2.0, dm_freq = 10.0 }"
+    text = QUICKSTART.read_text(encoding="utf-8").replace("parameters = { y0 = 0.0 }", mass)
+    assert mass in text
+    case = tmp_path / "quickstart_mass_fails.toml"
+    case.write_text(text, encoding="utf-8")
+    junit = tmp_path / "junit.xml"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pytest", "-p", "pmlm_model.pytest_plugin", "-p",
+         "no:cacheprovider", "--rootdir", str(tmp_path), "--pmlm-scenarios", str(case),
+         "--pmlm-fmu-dir", str(fmus["PMLMPlant"].parent), f"--junitxml={junit}", "-q"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    outcome = {}
+    for c in ET.parse(junit).iter("testcase"):
+        outcome[c.get("name")] = ("failed" if c.find("failure") is not None else
+                                  "skipped" if c.find("skipped") is not None else "passed")
+    assert outcome["completed"] == "failed"
+    assert outcome["rmse"] == "skipped" and outcome["settling_time"] == "skipped", outcome
+    skipped = next(c for c in ET.parse(junit).iter("testcase") if c.get("name") == "rmse")
+    assert "not evaluated" in skipped.find("skipped").get("message")
