@@ -211,6 +211,15 @@ def test_worst_sample_replays_alone_to_the_same_row(versus_run, fmu_dir, capsys)
                  str(alone), "--fmu-dir", fmu_dir, "--quiet", "--no-plots"]) == 1
     got = json.loads((alone / "sample.json").read_text())
     assert got["margin"] == worst["margin"] and got["margin"] <= 0
+    # the replay folder is pmlm's own (marker lists sample.json): a second replay replaces
+    # it; a folder with a user's file in it is refused before anything runs
+    assert "sample.json" in (alone / ".pmlm-output").read_text().split()
+    (alone / "notes.txt").write_text("mine")
+    capsys.readouterr()
+    assert main(["campaign", str(tmp / "twin_unconstrained.toml"), "--replay", str(i), "--out",
+                 str(alone), "--fmu-dir", fmu_dir, "--quiet", "--no-plots"]) == 2
+    assert "notes.txt" in capsys.readouterr().err
+    assert (alone / "notes.txt").read_text() == "mine" and (alone / "sample.json").is_file()
 
 
 @pytest.mark.parametrize("args, needle", [

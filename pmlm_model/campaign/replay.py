@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from ..cosim.folder import OutputFolder
 from ..cosim.scenario import Scenario
 from .outputs import _json
 from .spec import CampaignSpec, deviations, draw_sample, flatten, to_sets
@@ -20,19 +21,27 @@ from .tasks import result_row
 
 
 def replay(sc: Scenario, spec: CampaignSpec, seed: int, index: int, fmus: dict[str, Path],
-           out: Path, plots: bool = True) -> tuple[dict[str, Any], Any]:
+           out: Path | OutputFolder, plots: bool = True) -> tuple[dict[str, Any], Any]:
     """Run sample ``index`` of ``sc`` (already windowed by ``campaign_scenario``);
-    write its results into ``out``; (the campaign row, the RunResult)."""
+    write its results into ``out`` (a folder of pmlm's own, replaced whole: folder.py);
+    (the campaign row, the RunResult)."""
     from ..cosim.master import run_scenario
     from ..cosim.outputs import write_outputs
+
+    if not isinstance(out, OutputFolder):
+        with OutputFolder(out) as folder:
+            return replay(sc, spec, seed, index, fmus, folder, plots)
+    folder = out.claim()  # before the run: a foreign or busy folder is refused at once
 
     sample = draw_sample(sc, spec, seed, index)
     s = sc.with_overrides(to_sets(sample))
     res = run_scenario(s, {k: Path(p) for k, p in fmus.items()}, progress=False)
     row = {"sample": index, **flatten(sample), **deviations(sample, sc, spec),
            **result_row(s, res, spec.settle)}
-    write_outputs(res, out, plots=plots)
-    (out / "sample.json").write_text(json.dumps(_json(row), indent=2) + "\n", encoding="utf-8")
+    with folder.write() as tmp:
+        write_outputs(res, tmp, plots=plots, marker=True)
+        (tmp / "sample.json").write_text(json.dumps(_json(row), indent=2) + "\n",
+                                         encoding="utf-8")
     return row, res
 
 

@@ -12,6 +12,7 @@ from .common import (
     add_fmu_dir,
     add_overrides,
     bad_input,
+    error,
     file_name,
     fmu_paths,
     overridden,
@@ -221,14 +222,32 @@ def _versus(args, sc, vs, spec, n: int, seed: int, fmus, out: Path) -> int:
 
 def _replay(args, sc, vs, spec, seed: int, fmus, out: Path) -> int:
     from ..campaign.replay import replay, row_line
+    from ..cosim.folder import OutputFolder, OutputWriteError
 
     ok = True
-    for i, s in enumerate([sc] + ([vs] if vs is not None else [])):
-        where = out / file_name(s.name) if vs is not None else out
-        row, _ = replay(s, spec, seed, args.replay, fmus, writable_dir(where, "--out"),
-                        plots=not args.no_plots)
-        print(f"{s.name} (seed {seed}) {row_line(row)} -> {where}")
-        ok = ok and (i > 0 or bool(row["passed"]))
+    sides = [sc] + ([vs] if vs is not None else [])
+    folders = [OutputFolder(out / file_name(s.name) if vs is not None else out, "--out")
+               for s in sides]
+    try:
+        for f in folders:
+            f.claim()
+    except ScenarioError as exc:  # a foreign or busy folder: nothing ran
+        for f in folders:
+            f.release()
+        return bad_input(exc)
+    try:
+        for i, (s, folder) in enumerate(zip(sides, folders)):
+            where = folder.target
+            try:
+                row, _ = replay(s, spec, seed, args.replay, fmus, folder, plots=not args.no_plots)
+            except OutputWriteError as exc:  # a full disk...: the previous content is kept
+                error(exc)
+                return EXIT_FAIL
+            print(f"{s.name} (seed {seed}) {row_line(row)} -> {where}")
+            ok = ok and (i > 0 or bool(row["passed"]))
+    finally:
+        for f in folders:
+            f.release()
     return EXIT_OK if ok else EXIT_FAIL
 
 
