@@ -1,4 +1,8 @@
-"""``pmlm guarantee``: the paper's bounds (eq 26-43) for a scenario beside a run's error."""
+"""``pmlm guarantee``: the paper's bounds (eq 26-43) for a scenario beside a run's error.
+
+The first line is the verdict (docs/design.md, "The verdict"): HOLDS (exit 0), VACUOUS or
+ASSUMPTION FAILS (exit 1); bad input exits 2.
+"""
 
 from __future__ import annotations
 
@@ -39,12 +43,13 @@ def _cmd_guarantee(args: argparse.Namespace) -> int:
     print(table, end="" if table.endswith("\n") else "\n")
     out.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     print(f"-> {out}")
-    return EXIT_OK if result.completed else EXIT_FAIL
+    return EXIT_OK if data["verdict"]["holds"] else EXIT_FAIL
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("guarantee", help="the paper's uniform (ultimate) bound, eq (26)-(43), "
-                                         "beside the measured tracking error")
+                                         "beside the measured tracking error: holds, "
+                                         "vacuous or an assumption fails (exit 0/1/1)")
     p.add_argument("scenario", metavar="SCENARIO")
     p.add_argument("--json", default=None, metavar="FILE",
                    help="write the numbers here (default results/<scenario>-guarantee.json)")

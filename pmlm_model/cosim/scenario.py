@@ -16,6 +16,9 @@ required)::
                     (optional; default: the standard closed loop)
     [checks]        y_bounds = [-0.101, 0.101]  (y must stay strictly inside)
                     maxe, rmse, settling_time   (upper limits, m / m / s)
+                    ultimate_error, error_after_settling  (upper limits, m: max |e| over
+                             the final window, after the settling time)
+                    final_window  (s, the final window's length; default the last 20 %)
                     max_dy  (m: max |y - y_ref| against the monolithic reference,
                              which the run then also solves)
                     signal = "plant.y", reference = "trajectory.y_ref", voltage = "controller.v"
@@ -147,6 +150,10 @@ class Checks:
     signal: str = ""
     reference: str = ""
     voltage: str = ""
+    #: limits on the paper's claims (m): max |e| over the final window, after settling
+    ultimate_error: float | None = None
+    error_after_settling: float | None = None
+    final_window: float | None = None  #: length of the final window (s); default last 20 %
 
 
 @dataclass(frozen=True)
@@ -454,11 +461,15 @@ def _parse_connections(src: str, data: dict[str, Any],
     return connections
 
 
+#: [checks] keys of the paper's claims (metrics.py): two limits (m) and a window (s)
+CLAIM_KEYS = ("ultimate_error", "error_after_settling", "final_window")
+
+
 def _parse_checks(src: str, data: dict[str, Any], fmus: dict[str, FmuInstance]) -> Checks:
     """[checks]: y_bounds, maxe, rmse, settling_time, max_dy and the signals they read."""
     ch = _table(src, "checks", data.get("checks", {}))
     _only(src, "checks", ch, ("y_bounds", "maxe", "rmse", "settling_time", "max_dy", "signal",
-                              "reference", "voltage"))
+                              "reference", "voltage", *CLAIM_KEYS))
     bounds = None
     if "y_bounds" in ch:
         b = ch["y_bounds"]
@@ -470,7 +481,7 @@ def _parse_checks(src: str, data: dict[str, Any], fmus: dict[str, FmuInstance]) 
             raise ScenarioError(src, "checks.y_bounds", "y_min < y_max", b)
         bounds = (lo, hi)
     limits = {k: _number(src, f"checks.{k}", ch[k], positive=True)
-              for k in ("maxe", "rmse", "settling_time", "max_dy") if k in ch}
+              for k in ("maxe", "rmse", "settling_time", "max_dy", *CLAIM_KEYS) if k in ch}
     plant, ctrl, traj = (next((n for n, f in fmus.items() if f.type == t), None)
                          for t in (PLANT, CONTROLLER, TRAJECTORY))
     signals = {}
@@ -487,7 +498,7 @@ def _parse_checks(src: str, data: dict[str, Any], fmus: dict[str, FmuInstance]) 
         raise ScenarioError(src, "checks", "a signal and a reference (plant and trajectory FMUs)")
     return Checks(bounds, limits.get("maxe"), limits.get("rmse"), limits.get("settling_time"),
                   limits.get("max_dy"), signals["signal"], signals["reference"],
-                  signals["voltage"])
+                  signals["voltage"], **{k: limits.get(k) for k in CLAIM_KEYS})
 
 
 def _parse_reference(src: str, data: dict[str, Any]) -> ReferenceOptions:

@@ -374,7 +374,7 @@ def run_signals(sc: Scenario, result: RunResult, loop: ClosedLoop | None = None
     return {
         "V": V, "V_dot": np.gradient(V, t) if t.size > 1 else np.zeros_like(t),
         "time": t, "e": e, "ed": ed, "norm": np.hypot(e, ed), "e_y": y - yr, "x": x,
-        "x_ref": xr, "rho": col(n["ctrl"], "rho"), "phi": np.abs(phi),
+        "x_ref": xr, "y_ref": yr, "rho": col(n["ctrl"], "rho"), "phi": np.abs(phi),
         "W": 0.5 * H_dot - C, "h_stable": col(n["ctrl"], "h_stable"), "F_ext": F_ext,
         "m": m_t,
     }
@@ -426,6 +426,16 @@ def guarantee_for_run(
     b_y_run = y_error_bound(s["x_ref"], g.d_r, cp.L, cp.constrained)
     meas_x, meas_y = float(s["norm"][w].max()), float(np.abs(s["e_y"][w]).max())
     run_x, run_y = float(s["norm"].max()), float(np.abs(s["e_y"]).max())
+    # what the constraint alone allows: y in (y_min, y_max) means |e_y| < the distance from
+    # y_ref to the farther bound (no limit without the constraint)
+    if cp.constrained:
+        y_ref_w = s["y_ref"][w]
+        feasible = np.maximum(cp.y_max - y_ref_w, y_ref_w - cp.y_min)
+    else:
+        feasible = np.full(b_y.shape, math.inf)
+    cover = b_y / feasible  # the share of what the constraint alone allows
+    i_wide = int(np.argmin(cover))
+    wide = bool(g.bounded and cover[i_wide] >= VACUOUS_SHARE)
     ratio_y = float(np.max(np.abs(s["e_y"][w]) / b_y)) if g.bounded else 0.0
     ratio_y_run = float(np.max(np.abs(s["e_y"]) / b_y_run)) if g.bounded else 0.0
     measured = {
@@ -436,6 +446,12 @@ def guarantee_for_run(
         "margin_ultimate": g.d_bar - meas_x,
         "bound_y_window": [float(b_y.min()), float(b_y.max())],
         "inside_ultimate_y": bool(ratio_y <= 1.0), "ratio_ultimate_y": ratio_y,
+        "bound_y_wider_than_feasible": wide,
+        "least_share_of_feasible": float(cover[i_wide]),
+        "least_share_at": {
+            "t": float(t[w][i_wide]), "y_ref": float(s["y_ref"][w][i_wide]),
+            "bound_y": float(b_y[i_wide]), "feasible_y": float(feasible[i_wide])},
+        "margin_ultimate_y": float(np.min(b_y - np.abs(s["e_y"][w]))) if g.bounded else None,
         "max_norm_delta_run": run_x, "max_abs_e_y_run": run_y,
         "inside_uniform": bool(run_x <= g.d_r), "ratio_uniform": run_x / g.d_r,
         "inside_uniform_y": bool(ratio_y_run <= 1.0), "ratio_uniform_y": ratio_y_run,
@@ -449,8 +465,14 @@ def guarantee_for_run(
     need = (xr_lo - g.d_r, xr_hi + g.d_r)
     fixed = result.kind == "cosimulation" and result.algorithm in ("gauss-seidel", "jacobi")
     h_min = float(np.nanmin(s["h_stable"]))
+    def at(values: np.ndarray) -> float:
+        return float(t[int(np.nanargmax(values))])
+
     assumptions = {
         "rho_bounds_phi": bool(excess <= 0.0), "max_phi_minus_rho": excess,
+        "t_max_phi_minus_rho": at(s["phi"] - s["rho"]), "t_max_W": at(s["W"]),
+        "t_max_Vdot_minus_bound": at(v_excess), "t_max_abs_F_ext": at(np.abs(s["F_ext"])),
+        "t_h_stable_min": at(-s["h_stable"]),
         "max_phi": float(s["phi"].max()), "max_rho": float(s["rho"].max()),
         "max_phi_over_rho": float(np.max(s["phi"] / np.maximum(s["rho"], 1e-300))),
         "mass_in_set": bool(lo_m <= g.m_range[0] and g.m_range[1] <= hi_m),
@@ -585,7 +607,116 @@ def render_table(data: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+# --- the verdict --------------------------------------------------------------------------
+
+#: A bound in y that allows at least this share of the distance from y_ref to the farther
+#: bound, at every sample of the final window, is called vacuous: the constraint alone
+#: says as much (a finite bound in x always excludes a sliver next to the far bound).
+VACUOUS_SHARE = 0.95
+
+#: The three verdicts of ``pmlm guarantee`` (docs/design.md, "The verdict").
+HOLDS, VACUOUS, ASSUMPTION_FAILS = "holds", "vacuous", "assumption fails"
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Which of the three cases a run is in, with the reasons (each one sentence)."""
+
+    kind: str  #: HOLDS, VACUOUS or ASSUMPTION_FAILS
+    reasons: tuple[str, ...]
+
+    @property
+    def holds(self) -> bool:
+        return self.kind == HOLDS
+
+    def line(self, scenario: str) -> str:
+        head = {HOLDS: "HOLDS", VACUOUS: "VACUOUS", ASSUMPTION_FAILS: "ASSUMPTION FAILS"}
+        return f"{head[self.kind]} {scenario}: " + "; ".join(self.reasons)
+
+
+def _failed_assumptions(data: dict[str, Any]) -> list[str]:
+    """Assumptions of the proof that the run violates: which, where, by how much."""
+    a, g = data["assumptions"], data["guarantee"]
+    out = []
+    if not a["rho_bounds_phi"]:
+        out.append(f"rho >= |Phi| (eq 22) fails at t = {a['t_max_phi_minus_rho']:.4g} s "
+                   f"(|Phi| - rho up to {a['max_phi_minus_rho']:.4g} V)")
+    if a["max_abs_F_ext"] > a["F_max"]:
+        out.append(f"the external force leaves the uncertainty set at t = "
+                   f"{a['t_max_abs_F_ext']:.4g} s (|F_ext| {a['max_abs_F_ext']:.4g} N > "
+                   f"F_max {a['F_max']:.4g} N)")
+    if not a["mass_in_set"]:
+        lo, hi = g["m_range"]
+        out.append(f"the mass [{lo:.4g}, {hi:.4g}] kg leaves m_n +- dM_max = "
+                   f"[{a['mass_set'][0]:.4g}, {a['mass_set'][1]:.4g}] kg")
+    if not a["zeta3_effective"] > 0:
+        out.append(f"(1/2) dH/dt - C (eq 36) reaches {a['max_W']:.4g} at t = "
+                   f"{a['t_max_W']:.4g} s, which leaves no decay rate (zeta_3 "
+                   f"{a['zeta3_effective']:.4g})")
+    if not a["Vdot_bound_holds"]:
+        out.append(f"eq (38) fails at t = {a['t_max_Vdot_minus_bound']:.4g} s (dV/dt exceeds "
+                   f"its bound by {a['max_Vdot_minus_bound']:.4g})")
+    if a["sampling_ok"] is False:
+        out.append(f"the step {a['step']:.4g} s exceeds h_stable = {a['h_stable_min']:.4g} s "
+                   f"at t = {a['t_h_stable_min']:.4g} s (the sampled loop is not the "
+                   f"continuous-time one of the proof)")
+    return out
+
+
+def _vacuous_reasons(data: dict[str, Any]) -> list[str]:
+    """Why the guarantee, although its assumptions hold, says nothing about this run."""
+    g, m, a = data["guarantee"], data["measured"], data["assumptions"]
+    t0, t1 = data["t_range"]
+    if not g["bounded"]:
+        return [f"H has no positive lower bound on x in {_f(g['x_range'])} (zeta_1 = 0), so "
+                "no bound follows"]
+    out = []
+    if not m["window_after_T"]:
+        out.append(f"T(d_bar, r) = {g['T']:.4g} s exceeds the run ({t1 - t0:.4g} s): the "
+                   "ultimate bound is not in force within it")
+    if m["bound_y_wider_than_feasible"]:
+        w = m["least_share_at"]
+        out.append(f"the ultimate bound in y ({_f(m['bound_y_window'], 1e3)} mm) is as wide as "
+                   f"the feasible range: at least {m['least_share_of_feasible']:.1%} of what the "
+                   f"bounds alone allow (at t = {w['t']:.4g} s: {w['bound_y'] * 1e3:.4g} mm "
+                   f"against {w['feasible_y'] * 1e3:.4g} mm from y_ref = "
+                   f"{w['y_ref'] * 1e3:.4g} mm to the farther bound)")
+    if not a["self_consistent"]:
+        lo, hi = a["region_needed"]
+        out.append(f"d(r) = {g['d_r']:.4g} takes x to [{lo:.4g}, {hi:.4g}], outside the region "
+                   f"{_f(g['x_range'])} on which H was bounded below: the proof does not close")
+    return out
+
+
+def guarantee_verdict(data: dict[str, Any]) -> Verdict:
+    """The verdict of guarantee_for_run's dict: an assumption fails along the run, or the
+    guarantee is vacuous here, or it holds and the run is inside it (with the margin)."""
+    if not data["completed"]:
+        return Verdict(ASSUMPTION_FAILS, (f"the run stopped at t = {data['t_range'][1]:.6g} s",))
+    failed = _failed_assumptions(data)
+    if failed:
+        return Verdict(ASSUMPTION_FAILS, tuple(failed))
+    vacuous = _vacuous_reasons(data)
+    if vacuous:
+        return Verdict(VACUOUS, tuple(vacuous))
+    m, g = data["measured"], data["guarantee"]
+    if not (m["inside_ultimate"] and m["inside_ultimate_y"] and m["inside_uniform"]):
+        return Verdict(ASSUMPTION_FAILS, (
+            f"the run leaves the bound although its checked assumptions hold: max |delta| "
+            f"{m['max_norm_delta']:.4g} against d_bar {g['d_bar']:.4g}, over the whole run "
+            f"{m['max_norm_delta_run']:.4g} against d(r) {g['d_r']:.4g}",))
+    w0, w1 = m["window"]
+    return Verdict(HOLDS, (
+        f"the run is inside the ultimate bound over t = {w0:.4g} .. {w1:.4g} s: max |e| "
+        f"{m['max_abs_e_y'] * 1e3:.4g} mm, bound {_f(m['bound_y_window'], 1e3)} mm, margin "
+        f"{m['margin_ultimate_y'] * 1e3:.4g} mm (max |delta| {m['max_norm_delta']:.4g} "
+        f"against d_bar {g['d_bar']:.4g})",))
+
+
 def guarantee_report(sc: Scenario, result: RunResult) -> tuple[str, dict[str, Any]]:
-    """(table, data) for ``pmlm guarantee SCENARIO``."""
+    """(verdict line + table, data) for ``pmlm guarantee SCENARIO``; data["verdict"] holds
+    the verdict's kind and reasons."""
     data = guarantee_for_run(sc, result)
-    return render_table(data), data
+    v = guarantee_verdict(data)
+    data["verdict"] = {"kind": v.kind, "holds": v.holds, "reasons": list(v.reasons)}
+    return v.line(sc.name) + "\n\n" + render_table(data), data
