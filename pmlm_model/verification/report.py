@@ -50,9 +50,10 @@ EXPLAIN = {
     "paper_sim_sine_constrained": (
         "Matches: inside the bounds throughout and peak 100 mm. The initial 50 mm error "
         "decays more slowly than the paper's 0.2 s, for the same reason as in the step case "
-        "(rate S = 1): the steady column (from 2 s on) still holds its tail, and the error "
-        "keeps falling to well below the paper's +-0.02 mm (below 0.2 um after 5 s in the "
-        "monolithic reference, tests/test_monolithic.py)."),
+        "(rate S = 1): the steady column (from 2 s on) still holds its tail. The ultimate "
+        "error of this co-simulation (checked against 0.05 mm, scenario file) is about twice "
+        "the paper's +-0.02 mm: it is the implicit coupling's tolerance 3e-3, the size of "
+        "max |dy|; the monolithic reference itself is inside the paper's +-0.02 mm."),
     "paper_exp_step_unconstrained": (
         "The paper's figure is measured on its rig; in this model the baseline with "
         "Kp = 120 behaves like the simulation case: no overshoot, slow approach."),
@@ -118,6 +119,9 @@ def run_case(name: str, fmus: dict[str, Path], work: Path, algorithm: str | None
         "smallest_step": cos.extra.get("smallest_step"),
         "max_abs_dy": cos.extra.get("reference_max_abs_dy"),
         "reference_wall_time_s": round(ref.wall_time_s, 2),
+        "reference_ultimate_error": (None if ref.metrics is None
+                                     or not math.isfinite(ref.metrics.ultimate_error)
+                                     else ref.metrics.ultimate_error),
         "metrics": None if m is None else {k: (None if not math.isfinite(v) else v)
                                            for k, v in m.as_dict().items()},
         "steady_window": list(steady), "steady_maxe": _window_maxe(cos.time, e, steady),
@@ -224,7 +228,10 @@ def render(data: dict[str, Any]) -> str:
         "through the FMUs in the project's master with its own algorithm "
         "(`scenarios/*.toml`) and is compared with the monolithic continuous-time reference "
         "(scipy Radau, rtol 1e-8) of the same equations: max |dy| is the largest difference "
-        "in y over the run. Steady error: max |e| from 2 s to the first push (or the end); "
+        "in y over the run. The paper's claims first: margin, the distance of y to the "
+        "nearest bound (negative: crossed); ultimate error, max |e| over the last 20 % of the "
+        "run (the same numbers `pmlm run` prints and writes to summary.json); settling time "
+        "(2 % band). Steady error: max |e| from 2 s to the first push (or the end); "
         "disturbed: from the first push to the end.",
         "",
         "Model choices that the paper leaves open (all parameters; docs/design.md, \"Model "
@@ -236,19 +243,21 @@ def render(data: dict[str, Any]) -> str:
         "the model, not the rig: what the rig adds (sensor noise, drive, unmodelled "
         "dynamics) is not here.",
         "",
-        "| scenario | algorithm | passed | y_max mm | y_min mm | MAXE mm | RMSE mm | steady mm "
-        "| disturbed mm | settling s | steps | wall s | max dy m |",
-        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| scenario | algorithm | passed | margin mm | ultimate mm | settling s | y_max mm "
+        "| y_min mm | MAXE mm | RMSE mm | steady mm | disturbed mm | steps | wall s "
+        "| max dy m |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in data["scenarios"]:
         m = r["metrics"] or {}
         ts = m.get("settling_time")
         out.append(
             f"| {r['scenario']} | {r['algorithm']} | {'yes' if r['passed'] else 'NO'} "
+            f"| {_mm(m.get('bound_margin'))} | {_mm(m.get('ultimate_error'), 4)} "
+            f"| {'-' if ts is None else f'{ts:.3f}'} "
             f"| {_mm(m.get('y_max'))} | {_mm(m.get('y_min'))} | {_mm(m.get('maxe'))} "
             f"| {_mm(m.get('rmse'))} | {_mm(r['steady_maxe'], 4)} | {_mm(r['disturbed_maxe'])} "
-            f"| {'-' if ts is None else f'{ts:.3f}'} | {r['steps']} | {r['wall_time_s']} "
-            f"| {_sci(r['max_abs_dy'])} |")
+            f"| {r['steps']} | {r['wall_time_s']} | {_sci(r['max_abs_dy'])} |")
     out += ["", "## Scenario by scenario: the paper against what we measured", ""]
     for pair, names in PAIRS.items():
         out += [f"### {pair.replace('_', ' ')}", "", f"![{pair}]({data['figures'][pair]})", ""]
@@ -257,8 +266,15 @@ def render(data: dict[str, Any]) -> str:
             m = r["metrics"] or {}
             verdict = "passes its checks" if r["passed"] else "fails its checks: " + ", ".join(
                 k for k, ok in r["checks"].items() if not ok)
+            margin, ult = m.get("bound_margin"), m.get("ultimate_error")
+            kept = ("" if margin is None else f"bounds kept, margin {_mm(margin)} mm, "
+                    if margin > 0 else f"bound crossed by {_mm(-margin)} mm, ")
+            ref_ult = r.get("reference_ultimate_error")
+            ultimate = "" if ult is None else (
+                f"ultimate error {_mm(ult, 4)} mm (t >= {m['final_window_start']:.3g} s"
+                + ("" if ref_ult is None else f"; the reference {_mm(ref_ult, 4)} mm") + "), ")
             out += [
-                f"- **{name}**: paper: {r['paper_says']}. Measured: y in "
+                f"- **{name}**: paper: {r['paper_says']}. Measured: {kept}{ultimate}y in "
                 f"[{_mm(m.get('y_min'), 2)}, {_mm(m.get('y_max'), 2)}] mm, steady error "
                 f"{_mm(r['steady_maxe'], 4)} mm"
                 + (f", disturbed {_mm(r['disturbed_maxe'])} mm" if r["disturbed_maxe"] else "")
