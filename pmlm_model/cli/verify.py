@@ -6,13 +6,16 @@ import argparse
 
 from .common import EXIT_FAIL, EXIT_OK, bad_input
 
+#: The messages of verify() name this command's options.
+OPTIONS = {"ref": "--ref", "inputs": "--in", "opt": "--opt"}
+
 
 def _cmd_verify(args: argparse.Namespace) -> int:
     from ..verification.verify import VerifyError, render, verify
 
     try:
         report = verify(args.path, ref=args.ref, inputs=args.inputs, opt=args.opt,
-                        junit=args.junit)
+                        junit=args.junit, option_names=OPTIONS)
     except VerifyError as exc:
         return bad_input(exc)
     print(render(report), end="")

@@ -2,17 +2,36 @@
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 
-class ScenarioError(ValueError):
-    """A scenario file or override is invalid; the message names file, key, expectation."""
+def did_you_mean(got: object, choices: Iterable[str]) -> str:
+    """The closest of ``choices`` to a misspelled ``got`` (difflib), or ""."""
+    if not isinstance(got, str):
+        return ""
+    close = difflib.get_close_matches(got, list(choices), n=1, cutoff=0.6)
+    if not close:
+        low = {c.lower(): c for c in choices}
+        close = difflib.get_close_matches(got.lower(), list(low), n=1, cutoff=0.6)
+        close = [low[c] for c in close]
+    return close[0] if close and close[0] != got else ""
 
-    def __init__(self, source: str, key: str, expected: str, got: object = None) -> None:
+
+class ScenarioError(ValueError):
+    """A scenario file or override is invalid; the message names file, key, expectation
+    and, for a misspelled name among ``choices``, the closest one ("did you mean")."""
+
+    def __init__(self, source: str, key: str, expected: str, got: object = None,
+                 choices: Iterable[str] = ()) -> None:
         self.source, self.key, self.expected = source, key, expected
         msg = f"{source}: {key}: expected {expected}"
         if got is not None:
             msg += f", got {got!r}"
+        self.suggestion = did_you_mean(got, choices)
+        if self.suggestion:
+            msg += f"; did you mean {self.suggestion!r}?"
         super().__init__(msg)
 
 

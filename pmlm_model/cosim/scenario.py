@@ -55,7 +55,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from .errors import ScenarioError
+from .errors import ScenarioError, did_you_mean
 
 
 @dataclass(frozen=True)
@@ -208,7 +208,7 @@ class Scenario:
         if algorithm is not None:
             if algorithm not in ALGORITHMS:
                 raise ScenarioError(src, "--algorithm", f"one of {', '.join(ALGORITHMS)}",
-                                    algorithm)
+                                    algorithm, choices=ALGORITHMS)
             exp = replace(exp, algorithm=algorithm)
         if not exp.stop > exp.start:
             raise ScenarioError(src, "--stop", f"a stop time > start = {exp.start}", exp.stop)
@@ -221,7 +221,7 @@ class Scenario:
                 raise ScenarioError(src, f"--set {item}", "INSTANCE.PARAMETER=VALUE")
             if inst not in fmus:
                 raise ScenarioError(src, f"--set {key}", f"an FMU instance ({', '.join(fmus)})",
-                                    inst)
+                                    inst, choices=fmus)
             value = _parse_value(text.strip())
             f = fmus[inst]
             checked = _param(src, f"--set {key}", f.type, pname.strip(), value)
@@ -262,7 +262,15 @@ def _only(src: str, prefix: str, table: dict[str, Any], allowed: tuple[str, ...]
     for k in table:
         if k not in allowed:
             where = f"{prefix}.{k}" if prefix else k
-            raise ScenarioError(src, where, f"one of the keys {', '.join(allowed)} (unknown key)")
+            raise ScenarioError(src, where, f"one of the keys {', '.join(allowed)} (unknown key)",
+                                k, choices=allowed)
+
+
+def _enum_items(type_name: str, pname: str) -> tuple[str, ...]:
+    """The item names of an Enumeration parameter (the trajectory's kind, the pulse shape)."""
+    from ..interfaces import enum_items, variables
+
+    return next((enum_items(v) for v in variables(type_name) if v.name == pname), ())
 
 
 def _param(src: str, key: str, type_name: str, pname: str, value: Any) -> Any:
@@ -270,7 +278,7 @@ def _param(src: str, key: str, type_name: str, pname: str, value: Any) -> Any:
     ptypes = FMU_TYPES[type_name].parameters
     if pname not in ptypes:
         raise ScenarioError(
-            src, key, f"a parameter of {type_name} ({', '.join(ptypes)})", pname
+            src, key, f"a parameter of {type_name} ({', '.join(ptypes)})", pname, choices=ptypes
         )
     want = ptypes[pname]
     if want is bool:
@@ -278,6 +286,16 @@ def _param(src: str, key: str, type_name: str, pname: str, value: Any) -> Any:
             raise ScenarioError(src, key, "a boolean (true/false)", value)
         return value
     if want is int:
+        items = _enum_items(type_name, pname)
+        if items:  # an FMI Enumeration: an item name or its integer value
+            from ..interfaces import enum_value, variables
+
+            var = next(v for v in variables(type_name) if v.name == pname)
+            number = enum_value(var, value)
+            if number is None:
+                raise ScenarioError(src, key, "one of " + ", ".join(
+                    f'"{n}" ({i})' for i, n in enumerate(items)), value, choices=items)
+            return number
         if isinstance(value, bool) or not isinstance(value, int):
             raise ScenarioError(src, key, "an integer", value)
         return value
@@ -346,11 +364,13 @@ def _endpoint(
     s = _string(src, key, text)
     inst, dot, var = s.partition(".")
     if not dot or inst not in fmus:
-        raise ScenarioError(src, key, f"INSTANCE.VARIABLE, INSTANCE one of {', '.join(fmus)}", s)
+        raise ScenarioError(src, key, f"INSTANCE.VARIABLE, INSTANCE one of {', '.join(fmus)}", s,
+                            choices=[f"{n}.{var}" for n in fmus] if dot else fmus)
     ft = FMU_TYPES[fmus[inst].type]
     names = ft.outputs if kind == "output" else ft.inputs
     if var not in names:
-        raise ScenarioError(src, key, f"an {kind} of {ft.name} ({', '.join(names) or 'none'})", var)
+        raise ScenarioError(src, key, f"an {kind} of {ft.name} ({', '.join(names) or 'none'})", var,
+                            choices=names)
     return inst, var
 
 
@@ -424,7 +444,8 @@ def _parse_fmus(src: str, data: dict[str, Any]) -> dict[str, FmuInstance]:
         _only(src, key, spec, ("type", "parameters"))
         tname = _string(src, f"{key}.type", spec.get("type"))
         if tname not in FMU_TYPES:
-            raise ScenarioError(src, f"{key}.type", f"an FMU type ({', '.join(FMU_TYPES)})", tname)
+            raise ScenarioError(src, f"{key}.type", f"an FMU type ({', '.join(FMU_TYPES)})", tname,
+                                choices=FMU_TYPES)
         params = _table(src, f"{key}.parameters", spec.get("parameters", {}))
         checked = {p: _param(src, f"{key}.parameters.{p}", tname, p, v) for p, v in params.items()}
         fmus[iname] = FmuInstance(iname, tname, checked)
@@ -576,9 +597,12 @@ def resolve_scenario(name: str | Path) -> Path:
     for d in scenario_dirs():
         if (d / f"{p}.toml").is_file():
             return d / f"{p}.toml"
-    known = ", ".join(f.stem for f in available_scenarios()) or "none"
+    names = [f.stem for f in available_scenarios()]
+    # with a close match, "did you mean" replaces the list of every name
+    listed = "" if did_you_mean(str(name), names) else f" ({', '.join(names) or 'none'})"
     raise ScenarioError(str(name), "scenario", f"a scenario file or the name of a scenario in "
-                        f"./scenarios or bundled with pmlm-model ({known})")
+                        f"./scenarios or bundled with pmlm-model{listed}", str(name),
+                        choices=names)
 
 
 def find_scenarios(folder: str | Path = "scenarios") -> list[Path]:

@@ -304,6 +304,7 @@ def _complete_xml(root: ET.Element, table, name: str, guid: str) -> bytes:
     if set(index) != set(meta):
         raise BuildError(f"{name}: registered variables differ from VARIABLES")
     used_units = set()
+    enums: dict[str, tuple[tuple[str, str], ...]] = {}
     for sv in svs:
         v = meta[sv.get("name")]
         if not v.description:
@@ -324,6 +325,10 @@ def _complete_xml(root: ET.Element, table, name: str, guid: str) -> bytes:
             typed.set("max", _fmt(v.max) if typed.tag == "Real" else str(int(v.max)))
         for k, val in attrs.items():
             typed.set(k, val)
+        if v.enumeration is not None:
+            enums[v.enumeration[0]] = v.enumeration[1]
+            typed.tag = "Enumeration"
+            typed.set("declaredType", v.enumeration[0])
 
     if used_units:
         units = ET.Element("UnitDefinitions")
@@ -333,6 +338,20 @@ def _complete_xml(root: ET.Element, table, name: str, guid: str) -> bytes:
                           {k: str(UNIT_DEFINITIONS[u][k]) for k in BASE_UNITS
                            if k in UNIT_DEFINITIONS[u]})
         root.insert(list(root).index(cosim) + 1, units)
+
+    if enums:
+        # pythonfmu 0.7.0 has no Enumeration variable class: the slave registers an Integer
+        # (fmi2Get/SetInteger serve both), and the XML declares the Enumeration type here
+        types = ET.Element("TypeDefinitions")
+        for type_name, items in sorted(enums.items()):
+            simple = ET.SubElement(types, "SimpleType", {"name": type_name})
+            enum = ET.SubElement(simple, "Enumeration")
+            for value, (item, text) in enumerate(items):
+                ET.SubElement(enum, "Item", {"name": item, "value": str(value),
+                                             "description": text})
+        after = root.find("UnitDefinitions")
+        anchor = after if after is not None else cosim
+        root.insert(list(root).index(anchor) + 1, types)
 
     params = [v.name for v in table if v.causality == PARAMETER]
     structure = root.find("ModelStructure")

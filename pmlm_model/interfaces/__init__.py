@@ -29,6 +29,8 @@ from .var import (
     STRING,
     UNIT_DEFINITIONS,
     Var,
+    enum_items,
+    enum_value,
     names,
 )
 
@@ -84,6 +86,8 @@ __all__ = [
     "STRING",
     "UNIT_DEFINITIONS",
     "Var",
+    "enum_items",
+    "enum_value",
     "controller",
     "disturbance",
     "inputs",

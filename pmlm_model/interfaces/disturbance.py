@@ -30,5 +30,8 @@ VARIABLES: tuple[Var, ...] = (
     Var("alternate", BOOLEAN, PARAMETER, _D.alternate, None,
         "Flip the sign of every second pulse"),
     Var("shape", INTEGER, PARAMETER, _D.shape, None, "0 rectangular, 1 raised cosine",
-        min=0, max=1),
+        min=0, max=1,
+        enumeration=("PulseShape", (
+            ("rectangular", "p(s) = 1"),
+            ("raised_cosine", "p(s) = (1 - cos(2 pi s))/2")))),
 )

@@ -41,6 +41,25 @@ class Var(NamedTuple):
     depends: tuple[str, ...] = ()
     #: outputs: the knowns it depends on at initialisation (None: all parameters + depends)
     init_depends: tuple[str, ...] | None = None
+    #: INTEGER parameters that are an FMI Enumeration: (type name, ((item, description),
+    #: ...)); item i has the value i. The FMU reads and writes it as an Integer.
+    enumeration: tuple[str, tuple[tuple[str, str], ...]] | None = None
+
+
+def enum_items(var: Var) -> tuple[str, ...]:
+    """The item names of an enumeration variable (value = index); () for other variables."""
+    return () if var.enumeration is None else tuple(n for n, _ in var.enumeration[1])
+
+
+def enum_value(var: Var, value: object) -> int | None:
+    """The integer value of ``value`` for an enumeration variable: an item name (``"sine"``)
+    or one of the integer values; None if it is neither."""
+    items = enum_items(var)
+    if isinstance(value, str) and value in items:
+        return items.index(value)
+    if isinstance(value, int) and not isinstance(value, bool) and 0 <= value < len(items):
+        return value
+    return None
 
 
 #: Base units in the order of FMI 2.0's BaseUnit attributes.

@@ -250,24 +250,34 @@ def _verify_dir(d: Path) -> ModelResult:
                         fmi_type=fmi_type)
 
 
+#: How the messages name the options: the API's keywords (``pmlm verify`` passes its own).
+API_OPTIONS = {"ref": "ref=", "inputs": "inputs=", "opt": "opt="}
+
+
 def verify(path: str | Path, ref: str | Path | None = None, inputs: str | Path | None = None,
-           opt: str | Path | None = None, junit: str | Path | None = None) -> VerifyReport:
+           opt: str | Path | None = None, junit: str | Path | None = None,
+           option_names: dict[str, str] | None = None) -> VerifyReport:
     """Verify an FMU, a cross-check model directory or every model of a tree.
 
     For an FMU file, ``ref`` (and ``inputs``/``opt`` if it has them) default to the
     files next to it named by the cross-check rules (``<stem>_ref.csv`` ...);
     without an options file the reference's time span and spacing are used.
     ``junit``: also write a JUnit XML file (one test suite per model, one test case
-    per variable). Raises VerifyError if nothing to verify is found.
+    per variable). Raises VerifyError if nothing to verify is found; its message names
+    the options as ``option_names`` says (default API_OPTIONS: ``ref=``).
     """
+    names = {**API_OPTIONS, **(option_names or {})}
     path = Path(path)
     if path.is_file():
         if path.suffix.lower() != ".fmu":
             raise VerifyError(f"{path} is not an FMU (.fmu)")
         base = path.with_suffix("")
+        ref_given = bool(ref)
         ref = Path(ref) if ref else Path(f"{base}_ref.csv")
         if not ref.is_file():
-            raise VerifyError(f"no reference for {path}: {ref} does not exist (give ref=)")
+            given = "given" if ref_given else "the default"
+            raise VerifyError(f"no reference for {path}: {ref} ({given}) does not exist; give "
+                              f"the reference CSV with {names['ref']}")
         if inputs is None and Path(f"{base}_in.csv").is_file():
             inputs = Path(f"{base}_in.csv")
         if opt is None and Path(f"{base}_ref.opt").is_file():
@@ -275,7 +285,11 @@ def verify(path: str | Path, ref: str | Path | None = None, inputs: str | Path |
         models = [verify_model(path, ref, inputs, opt)]
     else:
         if ref or inputs or opt:
-            raise VerifyError("ref, inputs and opt go with an FMU file, not a directory")
+            given = [names[k] for k, v in (("ref", ref), ("inputs", inputs), ("opt", opt)) if v]
+            verb = "goes" if len(given) == 1 else "go"
+            raise VerifyError(f"{' and '.join(given)} {verb} with an FMU file, not a directory "
+                              f"({path}): a model directory holds its own <Model>_ref.csv, "
+                              "_in.csv and _ref.opt")
         if not path.is_dir():
             raise VerifyError(f"{path} does not exist")
         dirs = find_models(path)
