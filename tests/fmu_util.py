@@ -70,7 +70,7 @@ class Slave:
         kind = self.types[name]
         if kind == "Real":
             self.fmu.setReal(vr, [float(value)])
-        elif kind == "Integer":
+        elif kind in ("Integer", "Enumeration"):
             self.fmu.setInteger(vr, [int(value)])
         elif kind == "Boolean":
             self.fmu.setBoolean(vr, [bool(value)])
@@ -82,7 +82,7 @@ class Slave:
         kind = self.types[name]
         if kind == "Real":
             return self.fmu.getReal(vr)[0]
-        if kind == "Integer":
+        if kind in ("Integer", "Enumeration"):
             return self.fmu.getInteger(vr)[0]
         if kind == "Boolean":
             return self.fmu.getBoolean(vr)[0]
@@ -115,6 +115,7 @@ class Slave:
     def raw_set(self, name, value, kind=None, vr=None):
         """fmi2Set<kind> of one variable (default: its own type) through ctypes; the status."""
         kind = kind or self.types[name]
+        kind = "Integer" if kind == "Enumeration" else kind  # fmi2SetInteger serves both
         ref = (ctypes.c_uint * 1)(self.vr[name] if vr is None else vr)
         if kind == "Real":
             val = (ctypes.c_double * 1)(float(value))

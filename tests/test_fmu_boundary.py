@@ -126,6 +126,7 @@ def test_fixed_parameter_set_after_initialisation_is_refused(fmus, target, data)
         value = {
             "Real": st.floats(allow_nan=True, allow_infinity=True),
             "Integer": st.integers(-5, 5),
+            "Enumeration": st.integers(-5, 5),
             "Boolean": st.booleans(),
             "String": st.sampled_from(["1, 2", "x"]),
         }[kind]

@@ -53,7 +53,8 @@ CONTRACT = {
         "alternate": ("parameter", None), "shape": ("parameter", None),
     },
 }
-TYPES = {"constrained": "Boolean", "kind": "Integer", "shape": "Integer", "integrator": "Integer",
+TYPES = {"constrained": "Boolean", "kind": "Enumeration", "shape": "Enumeration",
+         "integrator": "Integer",
          "alternate": "Boolean", "start_times": "String"}
 
 
@@ -189,8 +190,13 @@ def test_model_description_is_the_interface_table(fmus, name):
     assert [v.name for v in md.modelVariables] == [v.name for v in iface.VARIABLES]
     for vr, (sv, v) in enumerate(zip(md.modelVariables, iface.VARIABLES)):
         assert sv.valueReference == vr
+        fmi_type = v.type if v.enumeration is None else "Enumeration"
         assert (sv.type, sv.causality, sv.unit, sv.description) == \
-            (v.type, v.causality, v.unit, v.description), v.name
+            (fmi_type, v.causality, v.unit, v.description), v.name
+        if v.enumeration is not None:  # named items, value = index, in TypeDefinitions
+            assert sv.declaredType.name == v.enumeration[0]
+            assert [(i.name, int(i.value)) for i in sv.declaredType.items] == [
+                (n, k) for k, (n, _) in enumerate(v.enumeration[1])]
         assert sv.start == _xml_start(v), v.name
         assert sv.min == (None if v.min is None else str(v.min) if v.type != "Real"
                           else f"{v.min:.16g}"), v.name

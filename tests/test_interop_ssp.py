@@ -83,19 +83,33 @@ def quickstart_interop(fmus, tmp_path_factory):
     return rc, buf.getvalue(), keep
 
 
-def test_quickstart_libcosim_and_fmpy_agree_with_our_jacobi(quickstart_interop):
-    """Same coupling (Jacobi), same step: within 1e-9 m at each of the 10000 points."""
+def test_quickstart_fmpy_agrees_with_our_jacobi_and_libcosim_says_why_it_cannot(
+        quickstart_interop):
+    """Same coupling (Jacobi), same step: within 1e-9 m at each of the 10000 points.
+    libcosim ignores FMI 2.0 Enumeration variables, so it cannot set quickstart's
+    kind = smooth_step: the table says so instead of comparing a sine."""
     rc, text, keep = quickstart_interop
     assert rc == 0, text
     assert "10000 communication points" in text
     t = _table(text)
-    assert t["ours (jacobi) vs libcosim"] <= 1e-9
     assert t["ours (jacobi) vs fmpy.ssp"] <= 1e-9
-    assert t["libcosim vs fmpy.ssp"] <= 1e-9
+    assert ("libcosim               not run: libcosim ignores FMI 2.0 Enumeration variables, "
+            "so trajectory.kind = smooth_step would not be applied") in text
     # Gauss-Seidel (our default) lets the controller see y(t+h): a one-step coupling
     # difference of O(h * dy/dt), here ~2.7 um, and not a bug.
     assert 1e-7 < t["ours (jacobi) vs ours (gauss-seidel)"] < 1e-5
     assert (keep / "quickstart.ssp").exists()
+
+
+def test_libcosim_agrees_with_our_jacobi_where_it_can_set_every_parameter(fmus, capsys):
+    """quickstart with the trajectory's default kind (sine), which libcosim need not set."""
+    pytest.importorskip("libcosimpy")
+    rc = main(["interop", "quickstart", "--set", "trajectory.kind=sine", "--quiet",
+               "--fmu-dir", str(fmus["PMLMPlant"].parent)])
+    text = capsys.readouterr().out
+    assert _table(text)["ours (jacobi) vs libcosim"] <= 1e-9, text
+    # fmpy.ssp starts every connector at 0: y_ref_dot(0) of the sine is not 0
+    assert rc == 1 and _table(text)["ours (jacobi) vs fmpy.ssp"] > 1e-9
 
 
 def test_libcosim_loads_the_ssp_with_its_default_experiment(quickstart_interop):

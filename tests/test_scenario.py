@@ -85,7 +85,7 @@ BAD = [
     ("Kp = 120.0", "Kpp = 1.0", ["fmus.controller.parameters.Kpp", "parameter of "
                                  "RobustBoundedController"]),
     ('type = "Trajectory"', 'type = "Trajectory"\nparameters = { kind = 1.5 }',
-     ["fmus.trajectory.parameters.kind", "an integer"]),
+     ["fmus.trajectory.parameters.kind", '"step" (0), "sine" (1), "smooth_step" (2)']),
     ("[checks]", '[[connections]]\nfrom = "plant.y"\nto = "controller.yy"\n[checks]',
      ["connections[0].to", "an input of RobustBoundedController", "yy"]),
     ("[checks]", '[[connections]]\nfrom = "plant.position"\nto = "controller.y"\n[checks]',

@@ -491,6 +491,14 @@ def _cell(text: str) -> str:
     return text.replace("|", "\\|")
 
 
+def _type_text(v) -> str:
+    """The FMI type of a variable; an Enumeration with its items (value = name)."""
+    if v.enumeration is None:
+        return v.type
+    items = ", ".join(f"{i} {n}" for i, (n, _) in enumerate(v.enumeration[1]))
+    return f"Enumeration {v.enumeration[0]} ({items})"
+
+
 def variable_table_markdown(model: str) -> str:
     """A Markdown table of one FMU's variables, from its interface table."""
     rows = [
@@ -499,7 +507,7 @@ def variable_table_markdown(model: str) -> str:
     ]
     for v in INTERFACES[model].VARIABLES:
         rows.append("| " + " | ".join(_cell(c) for c in (
-            f"`{v.name}`", v.causality, v.type, v.unit or "", start_text(v),
+            f"`{v.name}`", v.causality, _type_text(v), v.unit or "", start_text(v),
             bound_text(v, v.min), bound_text(v, v.max), v.description,
         )) + " |")
     return "\n".join(rows) + "\n"

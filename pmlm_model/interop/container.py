@@ -78,14 +78,17 @@ def build_container(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
             if v.causality not in ("parameter", "output"):
                 continue
             unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None)
-            cv = ModelVariable(type=v.type, variability=v.variability, causality=v.causality,
+            # an Enumeration (kind, shape) is exposed as the Integer it is read and written as:
+            # the container declares no TypeDefinitions of its own
+            vtype = "Integer" if v.type == "Enumeration" else v.type
+            cv = ModelVariable(type=vtype, variability=v.variability, causality=v.causality,
                                name=f"{inst.name}.{v.name}", description=v.description)
             if v.type == "Real" and unit:
                 cv.unit = unit
             if v.causality == "parameter":
                 cv.initial = "exact"
                 value = inst.parameters.get(v.name, v.start)
-                cv.start = _start_literal(v.type, value)
+                cv.start = _start_literal(vtype, value)
             else:
                 cv.initial = "calculated"
                 outputs.append(Unknown(variable=cv))

@@ -85,6 +85,22 @@ def run_ours(sc: Scenario, fmu_paths: dict[str, Path], algorithm: str = "jacobi"
                   res.wall_time_s)
 
 
+def enumerations_set(sc: Scenario) -> list[str]:
+    """The Enumeration parameters (trajectory kind, pulse shape) that ``sc`` sets to another
+    value than the FMU's start, as "instance.name = item": libcosim ignores Enumeration
+    variables ("FMI 2.0 Enumeration variable type not supported"), so it cannot set them."""
+    from ..interfaces import enum_items, variables
+
+    out = []
+    for inst in sc.fmus.values():
+        for v in variables(inst.type):
+            items = enum_items(v)
+            value = inst.parameters.get(v.name, v.start)
+            if items and value != v.start:
+                out.append(f"{inst.name}.{v.name} = {items[int(value)]}")
+    return out
+
+
 def run_libcosim(sc: Scenario, ssp: Path) -> Series:
     """libcosim on the .ssp at the scenario's step (Jacobi)."""
     import time
@@ -96,6 +112,10 @@ def run_libcosim(sc: Scenario, ssp: Path) -> Series:
         from libcosimpy.CosimObserver import CosimObserver
     except ImportError:
         return Series("libcosim", skipped="libcosimpy is not installed (pip install libcosimpy)")
+    unset = enumerations_set(sc)
+    if unset:
+        return Series("libcosim", skipped="libcosim ignores FMI 2.0 Enumeration variables, so "
+                      f"{', '.join(unset)} would not be applied")
     log_output_level(CosimLogLevel.ERROR)
     ex = sc.experiment
     inst, var = sc.checks.signal.split(".", 1)

@@ -99,11 +99,13 @@ def _ssv(set_name: str, params: dict[str, Any], md_vars: dict[str, Any],
     for pname, value in params.items():
         var = md_vars[pname]
         p = ET.SubElement(plist, _q("ssv", "Parameter"), name=pname)
-        attrs = {"value": ssv_value(var.type, value)}
-        if var.type == "Real" and (u := _unit_of(var)):
+        # an Enumeration (kind, shape) goes as its integer value, which every importer reads
+        vtype = "Integer" if var.type == "Enumeration" else var.type
+        attrs = {"value": ssv_value(vtype, value)}
+        if vtype == "Real" and (u := _unit_of(var)):
             attrs["unit"] = u
             used.add(u)
-        ET.SubElement(p, _q("ssv", var.type), **attrs)
+        ET.SubElement(p, _q("ssv", vtype), **attrs)
     _units_element(root, "ssv", used, unit_defs)
     return _xml_bytes(root)
 
