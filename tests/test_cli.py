@@ -185,8 +185,9 @@ def test_guarantee_command_prints_and_writes_the_bounds(tmp_path, capsys) -> Non
     out = tmp_path / "g.json"
     rc = main(["guarantee", str(SCENARIOS / "paper_sim_sine_constrained.toml"), "--stop", "3",
                "--json", str(out)])
-    assert rc == 0
+    assert rc == 1  # the verdict: vacuous here (tests/test_verdict.py)
     text = capsys.readouterr().out
+    assert text.startswith("VACUOUS paper_sim_sine_constrained: T(d_bar, r) = ")
     for word in ("zeta_1", "zeta_2", "zeta_3", "d_bar in y", "measured"):
         assert word in text
     data = json.loads(out.read_text())
