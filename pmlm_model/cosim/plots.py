@@ -1,4 +1,5 @@
-"""PNG plots like the paper's figures: position with reference and bounds, error, voltage."""
+"""PNG plots like the paper's figures: position with reference and bounds (with their values),
+error (linear and |e| on a log scale with the ultimate error), voltage."""
 
 from __future__ import annotations
 
@@ -20,6 +21,59 @@ def _pyplot():
     return plt
 
 
+def _position(plt, result: RunResult, t, y, yr, title: str, path: Path) -> None:
+    """position.png: y, y_ref and the bounds, each with its value (and the margin)."""
+    ch, m = result.scenario.checks, result.metrics
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.plot(t, y * 1e3, label="y")
+    if yr is not None:
+        ax.plot(t, yr * 1e3, "--", label="y_ref")
+    if ch.y_bounds is not None:
+        lo, hi = ch.y_bounds
+        ax.axhline(hi * 1e3, color="r", lw=0.9, ls=":", label=f"y_max = {hi * 1e3:g} mm")
+        ax.axhline(lo * 1e3, color="m", lw=0.9, ls=":", label=f"y_min = {lo * 1e3:g} mm")
+        if m is not None and np.isfinite(m.bound_margin):
+            title += (f": margin {m.bound_margin * 1e3:.3f} mm" if m.bound_margin > 0
+                      else f": bound crossed by {-m.bound_margin * 1e3:.3f} mm")
+    ax.set(xlabel="time (s)", ylabel="position (mm)", title=title)
+    ax.legend(loc="best", fontsize="small")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _error(plt, result: RunResult, t, e, title: str, path: Path) -> None:
+    """error.png: e = y - y_ref (mm) on a linear scale, and |e| on a log scale, where the
+    ultimate error (max |e| over the final window, shaded) and its limit are visible."""
+    ch, m = result.scenario.checks, result.metrics
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5), sharex=True,
+                                 gridspec_kw={"height_ratios": [1, 1.3]})
+    a1.plot(t, e * 1e3)
+    a1.set(ylabel="y - y_ref (mm)", title=title)
+    ae = np.abs(e) * 1e3
+    positive = ae[np.isfinite(ae) & (ae > 0)]
+    floor = max(float(positive.min()) if positive.size else 1e-9, 1e-9)
+    a2.semilogy(t, np.maximum(ae, floor), lw=0.8, label="|y - y_ref|")
+    if m is not None and np.isfinite(m.ultimate_error):
+        a2.axvspan(m.final_window_start, t[-1], color="0.85", zorder=0)
+        a2.axhline(m.ultimate_error * 1e3, color="g", lw=0.9, ls="--",
+                   label=f"ultimate error {m.ultimate_error * 1e3:.3g} mm "
+                         f"(t >= {m.final_window_start:.3g} s)")
+    if ch.ultimate_error is not None:
+        a2.axhline(ch.ultimate_error * 1e3, color="r", lw=0.9, ls=":",
+                   label=f"limit {ch.ultimate_error * 1e3:.3g} mm")
+    if result.scenario.paper_says and "0.02 mm" in result.scenario.paper_says:
+        a2.axhline(0.02, color="k", lw=0.8, ls="-.", label="paper: 0.02 mm")
+    a2.set(xlabel="time (s)", ylabel="|e| (mm, log)")
+    a2.legend(loc="best", fontsize="small")
+    for a in (a1, a2):
+        a.grid(True, alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def plot_run(result: RunResult, out: Path) -> dict[str, Path]:
     """position.png, error.png and voltage.png of one run; returns name -> path."""
     plt = _pyplot()
@@ -31,30 +85,11 @@ def plot_run(result: RunResult, out: Path) -> dict[str, Path]:
     files: dict[str, Path] = {}
     title = f"{result.scenario.name} ({result.kind})"
     if y is not None:
-        fig, ax = plt.subplots(figsize=(7, 3.5))
-        ax.plot(t, y * 1e3, label="y")
-        if yr is not None:
-            ax.plot(t, yr * 1e3, "--", label="y_ref")
-        if ch.y_bounds is not None:
-            for b in ch.y_bounds:
-                ax.axhline(b * 1e3, color="r", lw=0.8, ls=":")
-            ax.plot([], [], "r:", label="bounds")
-        ax.set(xlabel="time (s)", ylabel="position (mm)", title=title)
-        ax.legend(loc="best")
-        ax.grid(True, alpha=0.3)
-        fig.tight_layout()
         files["plot_position"] = out / "position.png"
-        fig.savefig(files["plot_position"], dpi=100)
-        plt.close(fig)
+        _position(plt, result, t, y, yr, title, files["plot_position"])
         if yr is not None:
-            fig, ax = plt.subplots(figsize=(7, 3.0))
-            ax.plot(t, (y - yr) * 1e3)
-            ax.set(xlabel="time (s)", ylabel="tracking error y - y_ref (mm)", title=title)
-            ax.grid(True, alpha=0.3)
-            fig.tight_layout()
             files["plot_error"] = out / "error.png"
-            fig.savefig(files["plot_error"], dpi=100)
-            plt.close(fig)
+            _error(plt, result, t, y - yr, title, files["plot_error"])
     if v is not None:
         fig, ax = plt.subplots(figsize=(7, 3.0))
         ax.plot(t, v)
