@@ -64,8 +64,11 @@ def test_sine_run_leads_with_the_claims_and_records_the_ultimate_error(tmp_path,
     assert ult["limit"] == 5e-5 and ult["passed"]
     assert re.fullmatch(r"ultimate error \(t >= 3\.2 s\) [\d.]+ mm, within 0\.05 mm",
                         ult["text"]), ult["text"]
-    cases = [c.get("name") for c in ET.parse(out / "junit.xml").iter("testcase")]
-    assert "ultimate_error" in cases
+    junit = ET.parse(out / "junit.xml")
+    assert "ultimate_error" in [c.get("name") for c in junit.iter("testcase")]
+    props = {p.get("name"): float(p.get("value")) for p in junit.iter("property")}
+    for k in ("bound_margin", "ultimate_error", "final_window_start", "settling_time"):
+        assert props[k] == m[k], k
     # an expected warning is one short note
     notes = [ln for ln in lines[1:] if ln.strip()]
     assert all(ln.startswith("  note: ") for ln in notes), notes

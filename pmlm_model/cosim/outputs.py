@@ -11,7 +11,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from .plots import plot_run
-from .results import METRIC_KEYS, RunResult, json_number, versions
+from .results import METRIC_KEYS, RunResult, claim_properties, json_number, versions
 
 
 def summary(result: RunResult) -> dict[str, Any]:
@@ -87,6 +87,11 @@ def write_junit(result: RunResult, path: Path) -> None:
              f'<testsuites tests="{len(result.checks)}" failures="{fails}">',
              f'  <testsuite name={quoteattr(name)} tests="{len(result.checks)}" '
              f'failures="{fails}" time="{result.wall_time_s:.3f}">']
+    props = claim_properties(result)  # the paper's claims, measured (results.py)
+    if props:
+        lines += ["    <properties>", *(f"      <property name={quoteattr(k)} value="
+                                         f"{quoteattr(repr(v))}/>" for k, v in props),
+                  "    </properties>"]
     for c in result.checks:
         lines.append(f'    <testcase classname={quoteattr(f"{result.kind}.{name}")} '
                      f'name={quoteattr(c.name)}>')

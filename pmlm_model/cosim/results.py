@@ -221,6 +221,19 @@ def message_lines(result: RunResult) -> list[str]:
             if w["status"] == "warning"]
 
 
+#: The metrics of the paper's claims, also written as junit.xml properties (SI units).
+CLAIM_METRICS = ("bound_margin", "ultimate_error", "final_window_start", "error_after_settling",
+                 "settling_time")
+
+
+def claim_properties(result: RunResult) -> list[tuple[str, float]]:
+    """(name, value) of the paper's claims as measured; finite values only."""
+    m = result.metrics
+    if m is None:
+        return []
+    return [(k, float(getattr(m, k))) for k in CLAIM_METRICS if math.isfinite(getattr(m, k))]
+
+
 def claims_text(result: RunResult) -> list[str]:
     """What the paper claims, as measured: bound kept (margin), ultimate error, settling."""
     m, ch = result.metrics, result.scenario.checks
