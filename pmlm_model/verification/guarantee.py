@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..analysis.metrics import FINAL_FRACTION
 from ..core import ControllerParams, PlantParams, friction_force, ripple_force, to_x, vel_to_x
 from ..core.controller import damping, inertia
 
@@ -31,8 +32,9 @@ if TYPE_CHECKING:
 
 #: d_bar = ULTIMATE_FACTOR * d_ (eq 42 asks d_bar > d_; T of eq 43 -> inf as d_bar -> d_).
 ULTIMATE_FACTOR = 1.1
-#: The measured ultimate error is taken over the last WINDOW_FRACTION of the run.
-WINDOW_FRACTION = 0.2
+#: The measured ultimate error is taken over the last WINDOW_FRACTION of the run: the final
+#: window of the run's own ultimate_error metric (analysis/metrics.py).
+WINDOW_FRACTION = FINAL_FRACTION
 
 
 # --- eq (15)-(16): H and C of the transformed model are core.controller's inertia and
