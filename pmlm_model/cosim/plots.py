@@ -24,7 +24,7 @@ def _pyplot():
 def _position(plt, result: RunResult, t, y, yr, title: str, path: Path) -> None:
     """position.png: y, y_ref and the bounds, each with its value (and the margin)."""
     ch, m = result.scenario.checks, result.metrics
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+    fig, ax = plt.subplots(figsize=(7, 3.8))
     ax.plot(t, y * 1e3, label="y")
     if yr is not None:
         ax.plot(t, yr * 1e3, "--", label="y_ref")
@@ -33,8 +33,9 @@ def _position(plt, result: RunResult, t, y, yr, title: str, path: Path) -> None:
         ax.axhline(hi * 1e3, color="r", lw=0.9, ls=":", label=f"y_max = {hi * 1e3:g} mm")
         ax.axhline(lo * 1e3, color="m", lw=0.9, ls=":", label=f"y_min = {lo * 1e3:g} mm")
         if m is not None and np.isfinite(m.bound_margin):
-            title += (f": margin {m.bound_margin * 1e3:.3f} mm" if m.bound_margin > 0
-                      else f": bound crossed by {-m.bound_margin * 1e3:.3f} mm")
+            title += (f"\nbounds kept, margin {m.bound_margin * 1e3:.3f} mm"
+                      if m.bound_margin > 0
+                      else f"\nbound crossed by {-m.bound_margin * 1e3:.3f} mm")
     ax.set(xlabel="time (s)", ylabel="position (mm)", title=title)
     ax.legend(loc="best", fontsize="small")
     ax.grid(True, alpha=0.3)
