@@ -85,7 +85,8 @@ def index_html(name: str, guid: str) -> str:
     for vr, v in enumerate(module.VARIABLES):
         rows.append("<tr>" + "".join((
             f"<td>{vr}</td>", f"<td><code>{html.escape(v.name)}</code></td>",
-            _td(v.causality), _td(v.type), _td(v.unit or ""), _td(start_text(v)),
+            _td(v.causality), _td(v.type if v.enumeration is None else "Enumeration"),
+            _td(v.unit or ""), _td(start_text(v)),
             _td(bound_text(v, v.min)), _td(bound_text(v, v.max)), _td(v.description),
         )) + "</tr>")
     eq = equations(module)
