@@ -29,13 +29,19 @@ METRIC_KEYS = ("y_max", "y_min", "maxe", "rmse", "overshoot", "settling_time",
 
 @dataclass
 class Check:
-    """One requirement: ``value`` compared with ``limit``."""
+    """One requirement: ``value`` compared with ``limit``. ``passed`` is None when the
+    check is not evaluated (a stopped run that has not broken it yet)."""
 
     name: str
     limit: Any
     value: Any
-    passed: bool
+    passed: bool | None
     text: str = ""
+
+    @property
+    def status(self) -> str:
+        """One of "passed", "failed", "not evaluated"."""
+        return {True: "passed", False: "failed"}.get(self.passed, "not evaluated")
 
 
 @dataclass
@@ -112,8 +118,23 @@ def _metric_check(name: str, what: str, show: Any, m: Metrics, limit: float) -> 
     return Check(name, limit, value, ok, text)
 
 
+#: Checks on a maximum over the run: a stopped run that already broke one fails it.
+_RUNNING_MAX = ("y_max", "y_min", "reference_dy", "maxe")
+
+
+def _stopped(check: Check) -> Check:
+    """A check of a run that stopped early: failed if the samples so far already break it
+    (a running maximum cannot recover), else not evaluated (the rest never ran)."""
+    if check.name in _RUNNING_MAX and check.passed is False:
+        return check
+    return replace(check, passed=None,
+                   text=f"not evaluated (the run stopped): {check.text}")
+
+
 def evaluate(result: RunResult) -> RunResult:
-    """Compute the metrics and the checks of ``result`` (in place; returns it)."""
+    """Compute the metrics and the checks of ``result`` (in place; returns it). After a
+    run that stopped early only "completed" and the checks already broken are decided;
+    the others are not evaluated (Check.passed None)."""
     sc, ch = result.scenario, result.scenario.checks
     checks: list[Check] = []
     stop = sc.experiment.stop
@@ -153,6 +174,8 @@ def evaluate(result: RunResult) -> RunResult:
             limit = getattr(ch, name)
             if limit is not None:
                 checks.append(_metric_check(name, what, show, m, limit))
+    if not result.completed:
+        checks = checks[:1] + [_stopped(c) for c in checks[1:]]
     result.checks = checks
     return result
 
@@ -260,7 +283,7 @@ def verdict_line(result: RunResult) -> str:
         parts.append(f"y [{m.y_min*1e3:.2f}, {m.y_max*1e3:.2f}] mm  MAXE {m.maxe*1e3:.3f} mm  "
                      f"RMSE {m.rmse*1e3:.3f} mm")
     parts.append(f"{result.steps} steps  {result.wall_time_s:.2f} s")
-    failed = [c.text for c in result.checks if not c.passed and c.name != "completed"]
+    failed = [c.text for c in result.checks if c.passed is False and c.name != "completed"]
     if result.error is not None:
         failed.insert(0, f"error: {error_text(result.error)}")
     if failed:
