@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -215,7 +216,8 @@ def test_broken_check_of_a_stopped_run_still_fails(tmp_path, capsys) -> None:
     checks = {c["name"]: c for c in whole(out)["checks"]}
     assert checks["maxe"]["passed"] is False and checks["maxe"]["status"] == "failed"
     assert checks["settling_time"]["passed"] is None
-    assert "maxe = " in capsys.readouterr().out  # named in the verdict line
+    # named in the verdict line, as a finding against the limit
+    assert re.search(r"MAXE [\d.]+ mm exceeds 1e-06 mm", capsys.readouterr().out)
 
 
 # -- another process, a kill, a full disk ---------------------------------------------
