@@ -74,7 +74,7 @@ class Slave:
         kind = self.types[name]
         if kind == "Real":
             self.fmu.setReal(vr, [float(value)])
-        elif kind == "Integer":
+        elif kind in ("Integer", "Enumeration"):
             self.fmu.setInteger(vr, [int(value)])
         elif kind == "Boolean":
             self.fmu.setBoolean(vr, [bool(value)])
@@ -86,7 +86,7 @@ class Slave:
         kind = self.types[name]
         if kind == "Real":
             return self.fmu.getReal(vr)[0]
-        if kind == "Integer":
+        if kind in ("Integer", "Enumeration"):
             return self.fmu.getInteger(vr)[0]
         if kind == "Boolean":
             return self.fmu.getBoolean(vr)[0]
@@ -119,6 +119,7 @@ class Slave:
     def raw_set(self, name, value, kind=None, vr=None):
         """fmi2Set<kind> of one variable (default: its own type) through ctypes; the status."""
         kind = kind or self.types[name]
+        kind = "Integer" if kind == "Enumeration" else kind  # fmi2SetInteger serves both
         ref = (ctypes.c_uint * 1)(self.vr[name] if vr is None else vr)
         if kind == "Real":
             val = (ctypes.c_double * 1)(float(value))

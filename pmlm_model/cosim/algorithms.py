@@ -51,7 +51,8 @@ ALGORITHM_NAMES: tuple[str, ...] = tuple(ALGORITHMS)
 def check_name(src: str, key: str, name: str) -> Algorithm:
     """The algorithm called ``name`` (ScenarioError naming ``key`` otherwise)."""
     if name not in ALGORITHMS:
-        raise ScenarioError(src, key, f"one of {', '.join(ALGORITHM_NAMES)}", name)
+        raise ScenarioError(src, key, f"one of {', '.join(ALGORITHM_NAMES)}", name,
+                            choices=ALGORITHM_NAMES)
     return ALGORITHMS[name]
 
 

@@ -16,6 +16,9 @@ required)::
                     (optional; default: the standard closed loop)
     [checks]        y_bounds = [-0.101, 0.101]  (y must stay strictly inside)
                     maxe, rmse, settling_time   (upper limits, m / m / s)
+                    ultimate_error, error_after_settling  (upper limits, m: max |e| over
+                             the final window, after the settling time)
+                    final_window  (s, the final window's length; default the last 20 %)
                     max_dy  (m: max |y - y_ref| against the monolithic reference,
                              which the run then also solves)
                     signal = "plant.y", trajectory = "trajectory.y_ref",
@@ -50,7 +53,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from .errors import ScenarioError
+from .errors import ScenarioError, did_you_mean
 from .textfile import read_toml
 from .validate import integer, number, only, string, table
 
@@ -154,6 +157,10 @@ class Checks:
     signal: str = ""  #: the bounded output (``instance.variable``), "" if none
     trajectory: str = ""  #: the output ``signal`` tracks (y_ref), "" if none
     voltage: str = ""  #: the control output, "" if none
+    #: limits on the paper's claims (m): max |e| over the final window, after settling
+    ultimate_error: float | None = None
+    error_after_settling: float | None = None
+    final_window: float | None = None  #: length of the final window (s); default last 20 %
 
 
 @dataclass(frozen=True)
@@ -216,7 +223,7 @@ class Scenario:
                 raise ScenarioError(src, f"--set {item}", "INSTANCE.PARAMETER=VALUE")
             if inst not in fmus:
                 raise ScenarioError(src, f"--set {key}", f"an FMU instance ({', '.join(fmus)})",
-                                    inst)
+                                    inst, choices=fmus)
             value = _parse_value(text.strip())
             f = fmus[inst]
             checked = _param(src, f"--set {key}", f.type, pname.strip(), value)
@@ -233,12 +240,19 @@ def _parse_value(text: str) -> Any:
         return text
 
 
+def _enum_items(type_name: str, pname: str) -> tuple[str, ...]:
+    """The item names of an Enumeration parameter (the trajectory's kind, the pulse shape)."""
+    from ..interfaces import enum_items, variables
+
+    return next((enum_items(v) for v in variables(type_name) if v.name == pname), ())
+
+
 def _param(src: str, key: str, type_name: str, pname: str, value: Any) -> Any:
     """Check one FMU parameter value against its type; returns the value for the FMU."""
     ptypes = FMU_TYPES[type_name].parameters
     if pname not in ptypes:
         raise ScenarioError(
-            src, key, f"a parameter of {type_name} ({', '.join(ptypes)})", pname
+            src, key, f"a parameter of {type_name} ({', '.join(ptypes)})", pname, choices=ptypes
         )
     want = ptypes[pname]
     if want is bool:
@@ -246,6 +260,16 @@ def _param(src: str, key: str, type_name: str, pname: str, value: Any) -> Any:
             raise ScenarioError(src, key, "a boolean (true/false)", value)
         return value
     if want is int:
+        items = _enum_items(type_name, pname)
+        if items:  # an FMI Enumeration: an item name or its integer value
+            from ..interfaces import enum_value, variables
+
+            var = next(v for v in variables(type_name) if v.name == pname)
+            value_number = enum_value(var, value)
+            if value_number is None:
+                raise ScenarioError(src, key, "one of " + ", ".join(
+                    f'"{n}" ({i})' for i, n in enumerate(items)), value, choices=items)
+            return value_number
         if isinstance(value, bool) or not isinstance(value, int):
             raise ScenarioError(src, key, "an integer", value)
         return value
@@ -314,11 +338,13 @@ def _endpoint(
     s = string(src, key, text)
     inst, dot, var = s.partition(".")
     if not dot or inst not in fmus:
-        raise ScenarioError(src, key, f"INSTANCE.VARIABLE, INSTANCE one of {', '.join(fmus)}", s)
+        raise ScenarioError(src, key, f"INSTANCE.VARIABLE, INSTANCE one of {', '.join(fmus)}", s,
+                            choices=[f"{n}.{var}" for n in fmus] if dot else fmus)
     ft = FMU_TYPES[fmus[inst].type]
     names = ft.outputs if kind == "output" else ft.inputs
     if var not in names:
-        raise ScenarioError(src, key, f"an {kind} of {ft.name} ({', '.join(names) or 'none'})", var)
+        raise ScenarioError(src, key, f"an {kind} of {ft.name} ({', '.join(names) or 'none'})", var,
+                            choices=names)
     return inst, var
 
 
@@ -387,7 +413,8 @@ def _parse_fmus(src: str, data: dict[str, Any]) -> dict[str, FmuInstance]:
         only(src, key, spec, ("type", "parameters"))
         tname = string(src, f"{key}.type", spec.get("type"))
         if tname not in FMU_TYPES:
-            raise ScenarioError(src, f"{key}.type", f"an FMU type ({', '.join(FMU_TYPES)})", tname)
+            raise ScenarioError(src, f"{key}.type", f"an FMU type ({', '.join(FMU_TYPES)})", tname,
+                                choices=FMU_TYPES)
         params = table(src, f"{key}.parameters", spec.get("parameters", {}))
         checked = {p: _param(src, f"{key}.parameters.{p}", tname, p, v) for p, v in params.items()}
         fmus[iname] = FmuInstance(iname, tname, checked)
@@ -434,6 +461,10 @@ CHECK_SIGNALS: dict[str, tuple[str, str]] = {
 OLD_CHECK_KEYS = {"reference": "trajectory"}
 
 
+#: [checks] keys of the paper's claims (metrics.py): two limits (m) and a window (s)
+CLAIM_KEYS = ("ultimate_error", "error_after_settling", "final_window")
+
+
 def _parse_checks(src: str, data: dict[str, Any], fmus: dict[str, FmuInstance]) -> Checks:
     """[checks]: y_bounds, maxe, rmse, settling_time, max_dy and the signals they read
     (``signal``, ``trajectory``, ``voltage``; ``reference`` is the old name of
@@ -441,7 +472,7 @@ def _parse_checks(src: str, data: dict[str, Any], fmus: dict[str, FmuInstance]) 
     its type, or to none ("") when there is no such instance."""
     ch = dict(table(src, "checks", data.get("checks", {})))
     only(src, "checks", ch, ("y_bounds", "maxe", "rmse", "settling_time", "max_dy",
-                             *CHECK_SIGNALS, *OLD_CHECK_KEYS))
+                             *CHECK_SIGNALS, *OLD_CHECK_KEYS, *CLAIM_KEYS))
     for old, new in OLD_CHECK_KEYS.items():
         if old in ch:
             if new in ch:
@@ -458,7 +489,7 @@ def _parse_checks(src: str, data: dict[str, Any], fmus: dict[str, FmuInstance]) 
             raise ScenarioError(src, "checks.y_bounds", "y_min < y_max", b)
         bounds = (lo, hi)
     limits = {k: number(src, f"checks.{k}", ch[k], positive=True)
-              for k in ("maxe", "rmse", "settling_time", "max_dy") if k in ch}
+              for k in ("maxe", "rmse", "settling_time", "max_dy", *CLAIM_KEYS) if k in ch}
     signals = {}
     for k, (type_name, var) in CHECK_SIGNALS.items():
         if k in ch:
@@ -471,7 +502,7 @@ def _parse_checks(src: str, data: dict[str, Any], fmus: dict[str, FmuInstance]) 
         raise ScenarioError(src, "checks", "a signal and a trajectory (plant and trajectory FMUs)")
     return Checks(bounds, limits.get("maxe"), limits.get("rmse"), limits.get("settling_time"),
                   limits.get("max_dy"), signals["signal"], signals["trajectory"],
-                  signals["voltage"])
+                  signals["voltage"], **{k: limits.get(k) for k in CLAIM_KEYS})
 
 
 def _parse_reference(src: str, data: dict[str, Any]) -> ReferenceOptions:
@@ -539,9 +570,12 @@ def resolve_scenario(name: str | Path) -> Path:
     for d in scenario_dirs():
         if (d / f"{p}.toml").is_file():
             return d / f"{p}.toml"
-    known = ", ".join(f.stem for f in available_scenarios()) or "none"
+    names = [f.stem for f in available_scenarios()]
+    # with a close match, "did you mean" replaces the list of every name
+    listed = "" if did_you_mean(str(name), names) else f" ({', '.join(names) or 'none'})"
     raise ScenarioError(str(name), "scenario", f"a scenario file or the name of a scenario in "
-                        f"./scenarios or bundled with pmlm-model ({known})")
+                        f"./scenarios or bundled with pmlm-model{listed}", str(name),
+                        choices=names)
 
 
 def find_scenarios(folder: str | Path = "scenarios") -> list[Path]:

@@ -42,4 +42,5 @@ def only(src: str, prefix: str, data: dict[str, Any], allowed: tuple[str, ...]) 
     for k in data:
         if k not in allowed:
             where = f"{prefix}.{k}" if prefix else k
-            raise ScenarioError(src, where, f"one of the keys {', '.join(allowed)} (unknown key)")
+            raise ScenarioError(src, where, f"one of the keys {', '.join(allowed)} (unknown key)",
+                                k, choices=allowed)
