@@ -12,6 +12,7 @@ gates every message on loggingOn.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -77,3 +78,21 @@ def test_a_good_run_prints_nothing_and_reaches_the_stop_time(fmus, capsys):
     res = fmpy.simulate_fmu(str(fmus["PMLMPlant"]), stop_time=0.01,
                             start_values={"dm_amp": 0.1})
     assert res["time"][-1] == pytest.approx(0.01) and capsys.readouterr().out == ""
+
+
+def test_a_run_of_our_master_leaves_fmpy_s_own_logging_working(fmus, capsys):
+    """fmpy's formatting proxy has one process-wide slot for the Python logger: the master
+    must not leave it pointing at a system's logger that is gone (plain fmpy then went
+    silent, and crashed once the callback's memory was reused)."""
+    import gc
+
+    from pmlm_model.cosim.master import run_scenario
+    from pmlm_model.cosim.scenario import load_scenario
+
+    root = Path(__file__).resolve().parents[1]
+    sc = load_scenario(root / "scenarios" / "quickstart.toml").with_overrides(stop=1e-3)
+    assert run_scenario(sc, fmus, progress=False).error is None
+    gc.collect()
+    capsys.readouterr()
+    _, printed = _simulate(fmus["PMLMPlant"], capsys, stop_time=0.01, start_values={"m": -1.0})
+    _check_message(printed, "parameter m = -1.0 is invalid")

@@ -16,8 +16,10 @@ raised, so any status >= fmi2Discard stops the run.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import math
 import re
+import weakref
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -33,6 +35,7 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
 )
+from fmpy.fmi2 import printLogMessage as _fmpy_print
 
 from .errors import FMUCallError, FmuFileError, RunError
 
@@ -95,6 +98,44 @@ class LogEntry:
         return out
 
 
+#: componentEnvironment -> the FmuLog of the system whose instances log with it
+_LOGS: dict[int, weakref.ref[FmuLog]] = {}
+_ENV = itertools.count(1)
+
+
+def _dispatch(env: int | None, instance: bytes, status: int, category: bytes,
+              message: bytes) -> None:
+    """The one Python logger behind fmpy's formatting proxy. The proxy (fmpy.logging,
+    which formats the printf arguments ctypes cannot pass) forwards to a single,
+    process-wide logger: each system's messages go to its FmuLog by componentEnvironment,
+    and fmpy's own default callbacks (componentEnvironment NULL) are printed as fmpy
+    prints them, so a plain ``fmpy.simulate_fmu`` after a run of ours still reports."""
+    ref = _LOGS.get(env or 0)
+    log = ref() if ref is not None else None
+    if log is not None:
+        name = instance.decode("utf-8", "replace") if instance else "?"
+        log.add(name, int(status), message.decode("utf-8", "replace") if message else "")
+    elif not env:
+        _fmpy_print(env, instance, status, category, message)
+
+
+_DISPATCH = fmi2CallbackLoggerTYPE(_dispatch)  # never freed: the proxy may call it any time
+_PROXY_SLOT = fmi2CallbackFunctions()
+
+
+def _proxied_logger() -> Any:
+    """fmpy's formatting proxy, pointed at ``_dispatch`` (again on every call:
+    ``fmpy.simulate_fmu`` with a logger of its own re-points the process-wide slot), or
+    ``_dispatch`` itself if fmpy has no proxy (messages then arrive unformatted)."""
+    try:
+        from fmpy.logging import addLoggerProxy
+    except Exception:  # pragma: no cover - fmpy without its logging proxy
+        return _DISPATCH
+    _PROXY_SLOT.logger = _DISPATCH
+    addLoggerProxy(ctypes.byref(_PROXY_SLOT))
+    return _PROXY_SLOT.logger
+
+
 class FmuLog:
     """The logger callback of every FMU instance of a system."""
 
@@ -102,23 +143,13 @@ class FmuLog:
         self.recent: dict[str, deque[tuple[int, str]]] = {}
         self.entries: dict[tuple[str, int, str], LogEntry] = {}
         self.other = 0  #: warnings/errors beyond MAX_KINDS distinct kinds
-
-        def logger(env, instance, status, category, message) -> None:
-            name = instance.decode("utf-8", "replace") if instance else "?"
-            text = message.decode("utf-8", "replace") if message else ""
-            self.add(name, int(status), text)
-
+        self.env = next(_ENV)
+        _LOGS[self.env] = weakref.ref(self, lambda _ref, env=self.env: _LOGS.pop(env, None))
         self.callbacks = fmi2CallbackFunctions()
-        self._logger = fmi2CallbackLoggerTYPE(logger)
-        self.callbacks.logger = self._logger
+        self.callbacks.logger = _proxied_logger()
         self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(ctypes.byref(self.callbacks))
-        except Exception:  # pragma: no cover - fmpy without its logging proxy
-            pass
+        self.callbacks.componentEnvironment = self.env
 
     def add(self, instance: str, status: int, text: str) -> None:
         """Record one message (called by the logger callback)."""
