@@ -11,11 +11,12 @@ No equations live here: the slaves call ``core``. No module-level mutable
 state: everything below is a constant, a function or a class.
 
 The FMI 2.0 boundary, within what pythonfmu 0.7.0 allows (see docs/fmus.md,
-"Errors"): its wrapper maps ``do_step`` returning False to fmi2Discard and a
-Python exception in any callback to fmi2Error with the patched wrapper these FMUs
-carry on linux64 (pmlm_model/fmus/native: the instance stays usable, so FMI 2.0's
-recovery by fmi2SetFMUstate, fmi2Reset or fmi2FreeInstance works), to fmi2Fatal
-with pythonfmu's own binary (win64: the instance is released and unusable).
+"Errors"): ``do_step`` returning False is fmi2Discard, and a Python exception in
+any callback is fmi2Error with the binary these FMUs carry on linux64, their own
+(pmlm_model/fmus/native: the instance stays usable, so FMI 2.0's
+recovery by fmi2SetFMUstate, fmi2Reset or fmi2FreeInstance works),
+and fmi2Fatal with pythonfmu's own binary (win64: the instance is released and
+unusable).
 Every fault is first logged with status fmi2Error (category ``logStatusError``)
 in a message naming the model, instance, time, variable and value. A call that
 can never succeed raises ``FmiError`` after logging (fmi2Error); only a doStep

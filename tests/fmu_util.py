@@ -17,7 +17,8 @@ from fmpy.fmi2 import (
 )
 
 _EXTRACTED: dict = {}
-#: How the patched wrapper starts the message it adds when a callback raised (fmi2Error).
+#: How the FMUs' own binary (pmlm_model.fmus.native) starts the line it adds after a
+#: callback raised (fmi2Error).
 WRAPPER_ECHO = "Python exception in "
 
 

@@ -357,7 +357,7 @@ GARBAGE = '''
     print("STATUS", status)
     for m in s.messages:
         print("MSG", m[0], m[2].replace("\\n", " "))
-    # the patched wrapper (pmlm_model.fmus.native) keeps the instance usable after fmi2Error
+    # the FMUs' own binary (pmlm_model.fmus.native) keeps the instance usable after fmi2Error
     s.set("v", 1.0)
     print("STEP", s.status_step(1e-3), s.get("y") > 0.0)
     s.close()

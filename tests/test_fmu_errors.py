@@ -3,7 +3,7 @@
 The setters return fmi2OK (pythonfmu's cannot fail one value of a batch): the
 message is logged with status fmi2Error and the bad value is refused; then
 exitInitializationMode and doStep return fmi2Error until it is corrected (the
-patched wrapper of pmlm_model/fmus/native turns the FMU's FmiError into fmi2Error
+FMUs' own binary (pmlm_model/fmus/native) turns the FMU's FmiError into fmi2Error
 and keeps the instance usable). fmi2Discard only where a shorter step may pass.
 Every test here frees its instances, so a crash would show.
 """

@@ -9,8 +9,8 @@ errors per (instance, kind) with a count, first/last time and worst value, so a
 run that logs the same warning thousands of times yields one entry.
 
 FMI status handling: pythonfmu FMUs return fmi2Discard from a doStep that failed
-and fmi2Error (patched wrapper) or fmi2Fatal (pythonfmu's own) from a call that
-raised, so any status >= fmi2Discard stops the run.
+and fmi2Error (our FMUs' own linux64 binary) or fmi2Fatal (pythonfmu's binary) from
+a call that raised, so any status >= fmi2Discard stops the run.
 """
 
 from __future__ import annotations
