@@ -139,6 +139,16 @@ def test_guarantee_verdict_line_and_exit_code(tmp_path, capsys, scenario, rc, he
         first.split()[0], "assumption fails")
 
 
+def test_guarantee_refuses_gamma_zero_before_running(tmp_path, capsys) -> None:
+    """eq (38)-(43) divide by gamma: gamma = 0 is bad input (exit 2, the key named)."""
+    out = tmp_path / "g.json"
+    assert main(["guarantee", "paper_sim_step_constrained", "--set", "controller.gamma=0",
+                 "--json", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "fmus.controller.parameters.gamma" in err and "> 0" in err
+    assert "unexpected" not in err and not out.exists()
+
+
 def test_vacuous_guarantee_says_the_bound_is_as_wide_as_the_feasible_range(tmp_path,
                                                                            capsys) -> None:
     assert main(["guarantee", "paper_sim_step_constrained", "--json",

@@ -27,10 +27,11 @@ from .common import (
 def _cmd_guarantee(args: argparse.Namespace) -> int:
     from ..cosim.master import run_scenario
     from ..cosim.reference import run_reference
-    from ..verification.guarantee import guarantee_report
+    from ..verification.guarantee import check_applicable, guarantee_report
 
     try:
         sc = load_one(args)
+        check_applicable(sc)
         out = writable_file(Path(args.json) if args.json else
                             Path("results") / f"{file_name(sc.name)}-guarantee.json", "--json")
         if args.cosimulation:

@@ -324,6 +324,20 @@ def _loop(sc: Scenario) -> ClosedLoop:
     return closed_loop(sc)
 
 
+def check_applicable(sc: Scenario) -> None:
+    """ScenarioError, before anything runs, for a scenario the proof cannot take: the
+    standard loop (one plant, controller, trajectory) and gamma > 0 (eq 38-43 divide
+    by it)."""
+    from ..cosim.catalog import CONTROLLER
+    from ..cosim.errors import ScenarioError
+
+    gamma = _loop(sc).controller.gamma
+    if not gamma > 0.0:
+        raise ScenarioError(sc.source, f"fmus.{sc.instance_of(CONTROLLER)}.parameters.gamma",
+                            "a value > 0 for the guarantee (its bounds, eq 38-43, divide "
+                            "by gamma)", gamma)
+
+
 def run_signals(sc: Scenario, result: RunResult, loop: ClosedLoop | None = None
                 ) -> dict[str, np.ndarray]:
     """delta = [e, ed] in x, e in y, rho, |Phi| (eq 23) and (1/2) dH/dt - C along a run."""
