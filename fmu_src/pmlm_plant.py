@@ -78,23 +78,18 @@ class PMLMPlant(Fmi2Slave):
         v = self._val
         y, y_dot = self._state()
         start = core.PlantState(t, y, y_dot)
-        core.check_mass(p, t, t + h)  # refused whole, the state unchanged
-        if v["integrator"] == 1:
-            tol = v["tolerance"]
-            new, stats = core.integrate_adaptive(p, start, v["v"], v["F_ext"], h, v["h_int"],
-                                                 tol, 0.01 * tol, tol, self._h_next)
-            name = "RODAS3"
-        else:
-            new, stats, name = core.integrate(p, start, v["v"], v["F_ext"], h, v["h_int"]), None, \
-                "RK4"
+        # the mass checked over the whole step first (refused whole, the state unchanged)
+        new, h_next = core.plant_step(p, start, v["v"], v["F_ext"], h, v["h_int"],
+                                      v["integrator"], v["tolerance"], self._h_next)
         if not (math.isfinite(new.y) and math.isfinite(new.y_dot)):
+            name = "RODAS3" if v["integrator"] == core.RODAS3 else "RK4"
             raise ShorterStep(
                 f"the {name} integration over [{t!r}, {t + h!r}] s gave a non-finite state "
                 f"(y = {new.y!r} m, y_dot = {new.y_dot!r} m/s); reduce h_int"
             )
         self._y, self._y_dot = new.y, new.y_dot
-        if stats is not None:
-            self._h_next = stats.h_next
+        if h_next is not None:
+            self._h_next = h_next
 
     def _fresh_outputs(self):
         out = [None] * _N_OUT  # the state itself is known at once: what a master reads

@@ -166,6 +166,7 @@ def _worst_line(out: Path, summ: dict, scenario: str) -> None:
     """The worst sample's row, as --replay prints it, and the command that replays it."""
     import csv
 
+    from ..campaign.journal import parse_value
     from ..campaign.replay import row_line
 
     w = summ["worst_margin"]
@@ -173,22 +174,9 @@ def _worst_line(out: Path, summ: dict, scenario: str) -> None:
         return
     with (out / "samples.csv").open(encoding="utf-8") as fh:
         row = next(r for r in csv.DictReader(fh) if r["sample"] == str(w["sample"]))
-    parsed = {k: _value(v) for k, v in row.items()}
+    parsed = {k: parse_value(v) for k, v in row.items()}
     print(f"  worst {row_line(parsed)}")
     print(f"  replay it alone: pmlm campaign {scenario} --replay {w['sample']}")
-
-
-def _value(text: str):
-    if text in ("True", "False"):
-        return text == "True"
-    try:
-        return int(text)
-    except ValueError:
-        pass
-    try:
-        return float(text)
-    except ValueError:
-        return text
 
 
 def _versus(args, sc, vs, spec, n: int, seed: int, fmus, out: Path) -> int:
