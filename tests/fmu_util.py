@@ -21,6 +21,27 @@ _EXTRACTED: dict = {}
 #: callback raised (fmi2Error).
 WRAPPER_ECHO = "Python exception in "
 
+#: libcosim runs the plant FMU alone (argv: FMU, steps, step size, y0) with v = 10 V and
+#: prints ``RESULT {"y": ..., "y_dot": ..., "m_actual": ...}`` at the end.
+LIBCOSIM_PLANT = '''
+    import json, sys
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+    path, n, dt, y0 = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
+    ex = CosimExecution.from_step_size(step_size=int(round(dt * 1e9)))
+    idx = ex.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name="plant"))
+    refs = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}
+    assert ex.real_initial_value(idx, refs["v"], 10.0)
+    assert ex.real_initial_value(idx, refs["y0"], y0)
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    assert ex.step(n)
+    names = ["y", "y_dot", "m_actual"]
+    vals = obs.last_real_values(idx, [refs[k] for k in names])
+    print("RESULT " + json.dumps(dict(zip(names, vals))))
+'''
+
 
 def unpack(path):
     """Extract an FMU once per test session; (directory, model description)."""

@@ -32,6 +32,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "tests"))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
+from fmu_util import LIBCOSIM_PLANT  # noqa: E402
 from test_interop_c_host import compile_host  # noqa: E402
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="the linux64 binary only")
@@ -186,23 +187,6 @@ def test_fmpy_runs_each_fmu_from_an_odd_folder(odd, fmus):
             assert (res[col] == ref[col]).all(), (name, col)
 
 
-LIBCOSIM = '''
-    import json, sys
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
-    path, n, dt = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
-    ex = CosimExecution.from_step_size(step_size=int(round(dt * 1e9)))
-    idx = ex.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name="plant"))
-    refs = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}
-    assert ex.real_initial_value(idx, refs["v"], 10.0)
-    obs = CosimObserver.create_last_value()
-    ex.add_observer(obs)
-    assert ex.step(n)
-    print("RESULT " + json.dumps(obs.last_real_values(idx, [refs["y"]])))
-'''
-
-
 def test_libcosim_runs_the_plant_from_an_odd_folder(odd, fmus):
     """libcosim extracts the FMU under TMPDIR: a TMPDIR with a space and a non-ASCII
     character (pythonfmu 0.7.0's wrapper: SIGSEGV in that case)."""
@@ -212,12 +196,12 @@ def test_libcosim_runs_the_plant_from_an_odd_folder(odd, fmus):
     fmu = odd["base"] / ODD / "PMLMPlant.fmu"
     shutil.copyfile(fmus["PMLMPlant"], fmu)
     n = 20
-    p = subprocess.run([sys.executable, "-c", textwrap.dedent(LIBCOSIM), str(fmu), str(n),
-                        repr(H)], capture_output=True, text=True, timeout=120,
+    p = subprocess.run([sys.executable, "-c", textwrap.dedent(LIBCOSIM_PLANT), str(fmu),
+                        str(n), repr(H), "0.0"], capture_output=True, text=True, timeout=120,
                        env={**os.environ, "TMPDIR": str(tmp)})
     assert p.returncode == 0, p.stderr[-2000:]
     (line,) = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")]
-    (y,) = json.loads(line[7:])
+    y = json.loads(line[7:])["y"]
     from fmu_util import Slave
 
     s = Slave(fmus["PMLMPlant"]).init()

@@ -12,6 +12,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from fmu_util import LIBCOSIM_PLANT
 
 from pmlm_model import core
 
@@ -63,30 +64,10 @@ def test_fmu_ignores_a_different_pmlm_model_in_the_host(fmus, tmp_path):
     assert len(got["mods"]) == 1  # both FMUs share one private, stamped core
 
 
-LIBCOSIM = '''
-    import json, sys
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
-    path, n, dt = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
-    ex = CosimExecution.from_step_size(step_size=int(round(dt * 1e9)))
-    idx = ex.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name="plant"))
-    refs = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}
-    assert ex.real_initial_value(idx, refs["v"], 10.0)
-    assert ex.real_initial_value(idx, refs["y0"], 0.01)
-    obs = CosimObserver.create_last_value()
-    ex.add_observer(obs)
-    assert ex.step(n)
-    names = ["y", "y_dot", "m_actual"]
-    vals = obs.last_real_values(idx, [refs[k] for k in names])
-    print("RESULT " + json.dumps(dict(zip(names, vals))))
-'''
-
-
 def test_libcosim_runs_the_plant_like_fmpy(fmus):
     pytest.importorskip("libcosimpy")
     n, dt = 50, 1e-3
-    got = _run(LIBCOSIM, fmus["PMLMPlant"], n, dt)
+    got = _run(LIBCOSIM_PLANT, fmus["PMLMPlant"], n, dt, 0.01)
     script = '''
         import json, sys
         sys.path.insert(0, "tests")
