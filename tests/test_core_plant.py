@@ -179,3 +179,56 @@ def test_check_mass_finds_the_trough_inside_an_interval():
     check_mass(PlantParams(dm_amp=-2.0, dm_freq=1.0), 3.5, 4.5)  # peak there
     with pytest.raises(MassError):
         check_mass(PlantParams(dm_amp=-2.0, dm_freq=1.0), 1.0, 2.0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    t=st.floats(0.0, 100.0),
+    y=st.floats(-0.1, 0.1),
+    y_dot=st.one_of(st.floats(-2.0, 2.0), st.floats(-5e-4, 5e-4)),
+    v=st.floats(-200.0, 200.0),
+    F_ext=st.floats(-20.0, 20.0),
+)
+def test_acceleration_is_eq_1_of_the_force_functions_bit_for_bit(t, y, y_dot, v, F_ext):
+    """``acceleration`` (the integrators' inner loop) writes friction_force, ripple_force
+    and mass out: the same operations in the same order give the same bits, and so does
+    the ``a`` of acceleration_partials."""
+    for p in (PlantParams(), FAST_MASS):
+        d = friction_force(p, y_dot) + ripple_force(p, y) - F_ext
+        expected = (p.kf * v - p.kf * p.ke * y_dot - p.R * d) / (p.R * mass(p, t))
+        assert acceleration(p, t, y, y_dot, v, F_ext) == expected
+        assert acceleration_partials(p, t, y, y_dot, v, F_ext)[0] == expected
+
+
+def _lowest_mass_by_min(p, t0, t1):
+    """(t, m(t)) at the lowest of the ends and the trough inside, as ``min`` picks it."""
+    a, w = p.dm_amp, p.dm_freq
+    times = [t0, t1]
+    if a != 0.0 and w > 0.0:
+        trough = -0.5 * math.pi if a > 0.0 else 0.5 * math.pi
+        t_low = (trough + 2.0 * math.pi * math.ceil((w * t0 - trough) / (2.0 * math.pi))) / w
+        if t_low <= t1:
+            times.append(t_low)
+    t = min(times, key=lambda s: p.m + a * math.sin(w * s))
+    return t, p.m + a * math.sin(w * t)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    m=st.floats(0.1, 3.0),
+    dm_amp=st.one_of(st.just(0.0), st.floats(-4.0, 4.0)),
+    dm_freq=st.one_of(st.just(0.0), st.floats(0.0, 5.0)),
+    t0=st.floats(0.0, 20.0),
+    dt=st.one_of(st.just(0.0), st.floats(0.0, 5.0)),
+)
+def test_check_mass_reports_the_lowest_point_of_the_interval(m, dm_amp, dm_freq, t0, dt):
+    """The time and mass in the MassError are those of the lowest of t0, t1 and the trough
+    inside (the first of equal ones); no error when that mass is positive."""
+    p = PlantParams(m=m, dm_amp=dm_amp, dm_freq=dm_freq)
+    t_low, m_low = _lowest_mass_by_min(p, t0, t0 + dt)
+    if m_low > 0.0:
+        check_mass(p, t0, t0 + dt)
+    else:
+        with pytest.raises(MassError) as err:
+            check_mass(p, t0, t0 + dt)
+        assert (err.value.t, err.value.m_t) == (t_low, m_low)

@@ -17,6 +17,7 @@ from .integrator import (
     check_numerics,
     integrate_adaptive,
     plant_step,
+    plant_step_values,
     rodas3_step,
 )
 from .params import ControllerParams, PlantParams
@@ -79,6 +80,7 @@ __all__ = [
     "mass",
     "plant_rates",
     "plant_step",
+    "plant_step_values",
     "ramp",
     "rho_bound",
     "ripple_force",

@@ -98,7 +98,8 @@ def control(
     (constrained only).
     """
     nom = cp.nominal
-    if cp.constrained:
+    constrained = cp.constrained
+    if constrained:
         lo, hi = cp.y_min, cp.y_max
         x = to_x(y, lo, hi, "y")
         xd = vel_to_x(x, y_dot, lo, hi)
@@ -106,32 +107,34 @@ def control(
         xrd = vel_to_x(xr, y_ref_dot, lo, hi)
         xrdd = accel_to_x(xr, xrd, y_ref_dot, y_ref_ddot, lo, hi)
         q = 1.0 + x * x
-        g = cp.L / (math.pi * q)
+        g = (hi - lo) / (math.pi * q)  # L / (pi q), L = cp.L
     else:
         x, xd, xr, xrd, xrdd = y, y_dot, y_ref, y_ref_dot, y_ref_ddot
         q = g = 1.0
     e = x - xr
     ed = xd - xrd
-    r = cp.R_n / cp.kf_n
-    Hn = inertia(cp.R_n, cp.m_n, cp.kf_n, g)
+    R_n, kf_n, m_n, S = cp.R_n, cp.kf_n, cp.m_n, cp.S
+    r = R_n / kf_n
+    Hn = inertia(R_n, m_n, kf_n, g)
     Cn = damping(cp.ke_n, g)
     d_n = friction_force(nom, y_dot) + ripple_force(nom, y)
-    curvature = 2.0 * r * cp.m_n * g * x * xd * xd / q if cp.constrained else 0.0
+    curvature = 2.0 * r * m_n * g * x * xd * xd / q if constrained else 0.0
     Fn = r * d_n - curvature
-    a_ref = xrdd - cp.S * ed
-    s = ed + cp.S * e
-    rho = rho_bound(cp, g, q, x if cp.constrained else 0.0, xd, a_ref)
+    a_ref = xrdd - S * ed
+    s = ed + S * e
+    rho = rho_bound(cp, g, q, x if constrained else 0.0, xd, a_ref)
     tau = (
         Hn * a_ref
-        + Cn * (xrd - cp.S * e)
+        + Cn * (xrd - S * e)
         + Fn
         - cp.Kp * e
         - cp.Kv * ed
         - cp.gamma * s * rho * rho
     )
     v = tau
-    if cp.v_max > 0.0:
-        v = max(-cp.v_max, min(cp.v_max, tau))
+    v_max = cp.v_max
+    if v_max > 0.0:
+        v = max(-v_max, min(v_max, tau))
     return ControlOutput(v, tau, y - y_ref, x, xr, rho, h_stable(cp, Hn, Cn, rho))
 
 

@@ -59,7 +59,6 @@ from .plant import (
     acceleration_partials,
     check_mass,
     integrate,
-    ramp,
 )
 
 # Default tolerances of ``integrate_adaptive``: over 0.5 s of stick, slip and reversals
@@ -190,6 +189,18 @@ def integrate_adaptive(
     at a stage time, the end of the interval included) or IntegrationError; the
     given state is never modified.
     """
+    _check_all(h_max, rtol, atol, atol_v, h0)
+    if not dt > 0.0:
+        return state, StepStats(h_max if h0 is None else h0, 0, 0, 0, 0)
+    t, y, yd = state
+    y1, yd1, *stats = _adaptive(p, t, y, yd, v, F_ext, dt, h_max, rtol, atol, atol_v, h0,
+                                v_dot, F_dot)
+    return PlantState(t + dt, y1, yd1), StepStats(*stats)
+
+
+def _check_all(h_max: float, rtol: float, atol: float, atol_v: float,
+               h0: float | None) -> None:
+    """The arguments of ``integrate_adaptive``: raise ParameterError naming the first bad."""
     if not (h_max > 0.0 and rtol >= 0.0 and atol > 0.0 and atol_v > 0.0):
         _check("h_max", h_max, positive=True)
         _check("rtol", rtol, positive=False)
@@ -197,17 +208,23 @@ def integrate_adaptive(
         _check("atol_v", atol_v, positive=True)
     if h0 is not None and not h0 > 0.0:
         _check("h0", h0, positive=True)
-    if not dt > 0.0:
-        return state, StepStats(h_max if h0 is None else h0, 0, 0, 0, 0)
 
-    t_end = state.t + dt
-    t, y, yd = state
+
+def _adaptive(
+    p: PlantParams, t: float, y: float, yd: float, v: float, F_ext: float, dt: float,
+    h_max: float, rtol: float, atol: float, atol_v: float, h0: float | None, v_dot: float,
+    F_dot: float,
+) -> tuple[float, float, float, int, int, int, int]:
+    """The sub-steps of ``integrate_adaptive`` (dt > 0, arguments checked) on plain numbers:
+    (y, yd at t + dt, h_next, steps, rejected, f_evals, jac_evals)."""
+    t_end = t + dt
+    state_t = t
     h = min(h_max, dt if h0 is None else h0)
     h_next = 0.0
     steps = rejected = singular = jac = 0
     rejected_here = False
     near = 20.0 * p.v_eps  # beyond it the regularised sgn(yd) is flat (sech^2 < 2e-17)
-    inputs = ramp(t, v, F_ext, v_dot, F_dot)
+    inputs = None if v_dot == 0.0 and F_dot == 0.0 else Ramp(t, v, F_ext, v_dot, F_dot)
     vh, fh = v, F_ext  # the inputs at the end of the sub-step
     d = acceleration_partials(p, t, y, yd, v, F_ext)
     if inputs is not None:
@@ -261,9 +278,7 @@ def integrate_adaptive(
                 h_next = h_new  # the next call starts after an input jump, as this one did
             if last:
                 f_evals = jac + 2 * (steps + rejected - singular)
-                return PlantState(t_end, y1, yd1), StepStats(
-                    h_next, steps, rejected, f_evals, jac
-                )
+                return y1, yd1, h_next, steps, rejected, f_evals, jac
             t += hh
             y, yd = y1, yd1
             h = h_new
@@ -291,7 +306,7 @@ def integrate_adaptive(
                 )
         if steps + rejected > _MAX_STEPS:
             raise IntegrationError(
-                f"more than {_MAX_STEPS} plant sub-steps in [{state.t!r}, {t_end!r}] s; "
+                f"more than {_MAX_STEPS} plant sub-steps in [{state_t!r}, {t_end!r}] s; "
                 "loosen rtol/atol/atol_v or shorten the communication step"
             )
 
@@ -340,11 +355,40 @@ def plant_step(
     state at t + dt and the first sub-step to try in the next step (None for RK4).
     These are the PMLMPlant parameters of the same names and defaults.
     """
-    check_mass(p, state.t, state.t + dt)
+    t = state.t
+    y, y_dot, h_next = plant_step_values(p, t, state.y, state.y_dot, v, F_ext, dt, h_int,
+                                         integrator, tolerance, h0, v_dot, F_dot)
+    return (PlantState(t + dt, y, y_dot) if dt > 0.0 else state), h_next
+
+
+def plant_step_values(
+    p: PlantParams,
+    t: float,
+    y: float,
+    y_dot: float,
+    v: float,
+    F_ext: float,
+    dt: float,
+    h_int: float,
+    integrator: int = RODAS3,
+    tolerance: float = RTOL,
+    h0: float | None = None,
+    v_dot: float = 0.0,
+    F_dot: float = 0.0,
+) -> tuple[float, float, float | None]:
+    """``plant_step`` from (t, y, y_dot) on plain numbers (the plant FMU's doStep): y and
+    y_dot at t + dt (unchanged if dt is not > 0) and the first sub-step to try next (None
+    for RK4)."""
+    check_mass(p, t, t + dt)
     if integrator == RODAS3:
-        new, stats = integrate_adaptive(p, state, v, F_ext, dt, h_int, tolerance,
-                                        0.01 * tolerance, tolerance, h0, v_dot, F_dot)
-        return new, stats.h_next
+        atol = 0.01 * tolerance
+        _check_all(h_int, tolerance, atol, tolerance, h0)
+        if not dt > 0.0:
+            return y, y_dot, h_int if h0 is None else h0
+        y, y_dot, h_next, *_ = _adaptive(p, t, y, y_dot, v, F_ext, dt, h_int, tolerance,
+                                         atol, tolerance, h0, v_dot, F_dot)
+        return y, y_dot, h_next
     if integrator == RK4:
-        return integrate(p, state, v, F_ext, dt, h_int, v_dot, F_dot), None
+        new = integrate(p, PlantState(t, y, y_dot), v, F_ext, dt, h_int, v_dot, F_dot)
+        return new.y, new.y_dot, None
     raise ParameterError("integrator", integrator, f"{RK4} (RK4) or {RODAS3} (RODAS3)")

@@ -60,18 +60,32 @@ def mass(p: PlantParams, t: float) -> float:
     return m_t
 
 
+_HALF_PI = 0.5 * math.pi
+_TWO_PI = 2.0 * math.pi
+
+
 def check_mass(p: PlantParams, t0: float, t1: float) -> None:
     """Raise MassError if m(t) = m + dm_amp sin(dm_freq t) (Sec. V-A) is not positive
-    somewhere on [t0, t1]: at its lowest point there (an end, or a trough of the sine)."""
-    a, w = p.dm_amp, p.dm_freq
-    times = [t0, t1]
+    somewhere on [t0, t1]: at its lowest point there (an end, or a trough of the sine).
+
+    m(t) is ``mass``'s expression; the first of t0, t1, the trough with the least value
+    is the one reported (as ``min`` picks it)."""
+    m, a, w = p.m, p.dm_amp, p.dm_freq
+    sin = math.sin
+    t_low, m_low = t0, m + a * sin(w * t0)
+    m_t = m + a * sin(w * t1)
+    if m_t < m_low:
+        t_low, m_low = t1, m_t
     if a != 0.0 and w > 0.0:
-        trough = -0.5 * math.pi if a > 0.0 else 0.5 * math.pi  # where a sin(w t) is lowest
-        k = math.ceil((w * t0 - trough) / (2.0 * math.pi))
-        t_low = (trough + 2.0 * math.pi * k) / w
-        if t_low <= t1:
-            times.append(t_low)
-    mass(p, min(times, key=lambda t: p.m + a * math.sin(w * t)))
+        trough = -_HALF_PI if a > 0.0 else _HALF_PI  # where a sin(w t) is lowest
+        k = math.ceil((w * t0 - trough) / _TWO_PI)
+        t_tr = (trough + _TWO_PI * k) / w
+        if t_tr <= t1:
+            m_t = m + a * sin(w * t_tr)
+            if m_t < m_low:
+                t_low, m_low = t_tr, m_t
+    if not m_low > 0.0:
+        raise MassError(t_low, m_low)
 
 
 def friction_force(p: PlantParams, y_dot: float) -> float:
@@ -98,9 +112,22 @@ def acceleration(
     """Acceleration, eq (1)/(6).
 
     ydd = (kf v - kf ke yd - R (F_fric + F_ripple - F_ext)) / (R m(t)).
+
+    The integrators' inner loop: ``friction_force``, ``ripple_force`` and ``mass`` are
+    written out here, the same operations in the same order (tests check it bit for bit).
     """
-    d = friction_force(p, y_dot) + ripple_force(p, y) - F_ext  # eq (2) plus F_ext
-    return (p.kf * v - p.kf * p.ke * y_dot - p.R * d) / (p.R * mass(p, t))
+    sin = math.sin
+    r = y_dot / p.vs
+    fc = p.fc
+    fric = (fc + (p.fs - fc) * math.exp(-r * r)) * math.tanh(y_dot / p.v_eps) + p.fv * y_dot
+    wy = p.w * y
+    ripple = p.A1 * sin(wy) + p.A2 * sin(3.0 * wy) + p.A3 * sin(5.0 * wy)
+    d = fric + ripple - F_ext  # eq (2) plus F_ext
+    m_t = p.m + p.dm_amp * sin(p.dm_freq * t)
+    if not m_t > 0.0:
+        raise MassError(t, m_t)
+    kf, R = p.kf, p.R
+    return (kf * v - kf * p.ke * y_dot - R * d) / (R * m_t)
 
 
 def acceleration_partials(
@@ -116,21 +143,26 @@ def acceleration_partials(
     Raises MassError if m(t) <= 0.
     """
     m_t = mass(p, t)
-    wy = p.w * y
-    ripple = p.A1 * math.sin(wy) + p.A2 * math.sin(3.0 * wy) + p.A3 * math.sin(5.0 * wy)
-    d_ripple = p.w * (
-        p.A1 * math.cos(wy) + 3.0 * p.A2 * math.cos(3.0 * wy) + 5.0 * p.A3 * math.cos(5.0 * wy)
-    )
-    r = y_dot / p.vs
-    stribeck = (p.fs - p.fc) * math.exp(-r * r)
-    coulomb = p.fc + stribeck
-    sgn = math.tanh(y_dot / p.v_eps)
-    fric = coulomb * sgn + p.fv * y_dot
-    d_fric = -2.0 * r / p.vs * stribeck * sgn + coulomb * (1.0 - sgn * sgn) / p.v_eps + p.fv
-    rm = p.R * m_t
-    a = (p.kf * v - p.kf * p.ke * y_dot - p.R * (fric + ripple - F_ext)) / rm
-    m_dot = p.dm_amp * p.dm_freq * math.cos(p.dm_freq * t)
-    return a, -d_ripple / m_t, -(p.kf * p.ke + p.R * d_fric) / rm, -a * m_dot / m_t
+    sin, cos = math.sin, math.cos
+    w, A1, A2, A3 = p.w, p.A1, p.A2, p.A3
+    wy = w * y
+    wy3, wy5 = 3.0 * wy, 5.0 * wy
+    ripple = A1 * sin(wy) + A2 * sin(wy3) + A3 * sin(wy5)
+    d_ripple = w * (A1 * cos(wy) + 3.0 * A2 * cos(wy3) + 5.0 * A3 * cos(wy5))
+    vs, fc, fv, v_eps = p.vs, p.fc, p.fv, p.v_eps
+    r = y_dot / vs
+    stribeck = (p.fs - fc) * math.exp(-r * r)
+    coulomb = fc + stribeck
+    sgn = math.tanh(y_dot / v_eps)
+    fric = coulomb * sgn + fv * y_dot
+    d_fric = -2.0 * r / vs * stribeck * sgn + coulomb * (1.0 - sgn * sgn) / v_eps + fv
+    kf, R = p.kf, p.R
+    kf_ke = kf * p.ke
+    rm = R * m_t
+    a = (kf * v - kf_ke * y_dot - R * (fric + ripple - F_ext)) / rm
+    dm_freq = p.dm_freq
+    m_dot = p.dm_amp * dm_freq * cos(dm_freq * t)
+    return a, -d_ripple / m_t, -(kf_ke + R * d_fric) / rm, -a * m_dot / m_t
 
 
 def force_slopes(p: PlantParams, y: float, y_dot: float) -> tuple[float, float]:
