@@ -167,6 +167,7 @@ class Fmi2Slave(_PythonFmuSlave):
         n_out = self._n_out = len(outs)
         self._out_names = tuple(v.name for v in outs)
         self._out_real = tuple(v.type == REAL for v in outs)
+        self._all_real = all(self._out_real)
         self._last = [_PLACEHOLDER[v.type] for v in outs]  # last finite value of each output
         #: the outputs at the current point (None: none computed; an entry None: not yet)
         self._vals: list | None = None
@@ -189,6 +190,8 @@ class Fmi2Slave(_PythonFmuSlave):
         # _vals; -> (name, the outputs it affects) of each Real input without min/max
         self._real_slot: dict[int, int] = {}
         self._real_input: dict[int, tuple[str, tuple[int, ...]]] = {}
+        #: value references of a set_real array -> its plan (``_set_plan``)
+        self._set_plans: dict[tuple, tuple[tuple[str, ...], tuple[int, ...]] | None] = {}
         i_out = 0
         for var in self.VARIABLES:
             cls = _TYPES[var.type]
@@ -248,6 +251,8 @@ class Fmi2Slave(_PythonFmuSlave):
         self._max_order = int(caps.get("maxOutputDerivativeOrder", 0))
         #: Real input name -> its rate for the next doStep (set_real_input_derivatives)
         self._der: dict[str, float] = {}
+        #: valid arrays of the derivative calls -> their variable names (_derivative_refs)
+        self._derivative_names: dict[tuple, tuple[str, ...]] = {}
         self._real_inputs = {v.name for v in self.VARIABLES
                              if v.causality == INPUT and v.type == REAL}
         self._out_position = {name: j for j, name in enumerate(self._out_names)}
@@ -351,6 +356,13 @@ class Fmi2Slave(_PythonFmuSlave):
                 last[i] = x
             vals[i] = x
             return x
+        if (self._all_real and len(new) == self._n_out and vals.count(None) == self._n_out
+                and math.isfinite(sum(new))):
+            # the common case: none computed yet, every value finite (a finite sum: no NaN,
+            # no infinity among them), as the loop below would find
+            vals[:] = new
+            last[:] = new
+            return vals[i]
         bad = None
         real = self._out_real
         for j, x in enumerate(new):
@@ -453,6 +465,10 @@ class Fmi2Slave(_PythonFmuSlave):
         except (KeyError, TypeError):  # an input, a parameter or not a Real
             return self._getter(REAL, vrs)
         if None in out:  # not computed yet at this point (in order, as the getters do)
+            if self.GROUPED_OUTPUTS:  # the first computes (or, failing, fills) them all
+                self._output(slot[vrs[out.index(None)]])
+                vals = self._vals
+                return [vals[slot[vr]] for vr in vrs]
             for k, x in enumerate(out):
                 if x is None:
                     out[k] = self._output_now(slot[vrs[k]])
@@ -467,9 +483,47 @@ class Fmi2Slave(_PythonFmuSlave):
     def get_string(self, vrs):
         return self._getter(STRING, vrs)
 
+    def _set_plan(self, vrs) -> tuple[tuple[str, ...], tuple[int, ...]] | None:
+        """(names, the outputs they affect) if every one of ``vrs`` is a Real input
+        without min/max (the per-step path of ``set_real``), else None; kept per array."""
+        try:
+            refs = tuple(vrs)
+            key = (refs, tuple(map(type, refs)))  # 1.0 == 1, but only an int is a reference
+            plan = self._set_plans.get(key)
+        except TypeError:  # an unhashable value reference: the slow path refuses it
+            return None
+        if plan is None and key not in self._set_plans:
+            fast = self._real_input
+            entries = [fast.get(vr) if type(vr) is int else None for vr in refs]
+            if None not in entries:
+                plan = (tuple(name for name, _ in entries),
+                        tuple(sorted({j for _, affects in entries for j in affects})))
+            if len(self._set_plans) < 16:
+                self._set_plans[key] = plan
+        return plan
+
     def set_real(self, vrs, values):
+        plan = self._set_plan(vrs)
+        if plan is not None and type(values) in (list, tuple) and len(values) == len(plan[0]):
+            try:
+                floats = list(map(float, values))
+            except (TypeError, ValueError):
+                floats = None
+            # a finite sum: no NaN and no infinity among them (else the loop below, which
+            # logs each)
+            if floats is not None and math.isfinite(sum(floats)):
+                names, affects = plan
+                bad = self._bad
+                if bad:
+                    for name in names:
+                        bad.pop(name, None)
+                self._val.update(zip(names, floats))
+                if self._vals is not None:
+                    self._input_changed(affects)
+                return
         fast = self._real_input
         val = self._val
+        bad = self._bad
         isfinite = math.isfinite
         for vr, value in zip(vrs, values):
             entry = fast.get(vr) if type(vr) is int else None
@@ -481,16 +535,15 @@ class Fmi2Slave(_PythonFmuSlave):
                     s(value)
                 continue
             name, affects = entry  # the per-step path: what _value_setter's setter does
-            try:
-                value = float(value)
-            except (TypeError, ValueError):
-                self._set_real[vr](value)  # logged as refused there
-                continue
+            if type(value) is not float:
+                try:
+                    value = float(value)
+                except (TypeError, ValueError):
+                    self._set_real[vr](value)  # logged as refused there
+                    continue
             if not isfinite(value):
-                self._bad[name] = self._error(f"input {name} = {value!r} is not a finite "
-                                              "number")
+                bad[name] = self._error(f"input {name} = {value!r} is not a finite number")
                 continue
-            bad = self._bad
             if bad:
                 bad.pop(name, None)
             val[name] = value
@@ -510,7 +563,16 @@ class Fmi2Slave(_PythonFmuSlave):
 
     def _derivative_refs(self, call: str, vrs, orders, allowed, max_order: int) -> list[str]:
         """The variable names of ``vrs``, each in ``allowed`` with an order in
-        1..max_order; otherwise log why and raise FmiError (``call`` returns fmi2Error)."""
+        1..max_order; otherwise log why and raise FmiError (``call`` returns fmi2Error).
+        Arrays found valid are kept (per call, value references, orders and their types)."""
+        try:
+            key = (call, tuple(vrs), tuple(orders), tuple(map(type, vrs)),
+                   tuple(map(type, orders)))
+            known_names = self._derivative_names.get(key)
+        except TypeError:  # not iterable, or unhashable items: the loop below says what
+            key = known_names = None
+        if known_names is not None:
+            return list(known_names)
         names = []
         for vr, order in zip(vrs, orders):
             known = self._names.get(vr) if isinstance(vr, int) else None
@@ -526,6 +588,8 @@ class Fmi2Slave(_PythonFmuSlave):
             names.append(known[0])
         if len(names) != len(vrs) or len(orders) != len(vrs):
             self._fail(f"{call}: {len(vrs)} value references, {len(orders)} orders", call)
+        if key is not None and len(self._derivative_names) < 16:
+            self._derivative_names[key] = tuple(names)
         return names
 
     def set_real_input_derivatives(self, vrs, orders, values):
@@ -695,11 +759,14 @@ class Fmi2Slave(_PythonFmuSlave):
         return None
 
     def do_step(self, current_time, step_size):
-        t, h = float(current_time), float(step_size)
+        t = current_time if type(current_time) is float else float(current_time)
+        h = step_size if type(step_size) is float else float(step_size)
         now = self._t
+        a_now = -now if now < 0.0 else now  # abs(now), max(1.0, .) without builtin calls
+        d = t - now
         if not (self._mode == STEP and 0.0 < h < _INF and self._refused is None
                 and self._init_error is None and not self._bad and self._out_error is None
-                and abs(t - now) <= TIME_TOLERANCE * max(1.0, abs(now))):
+                and (-d if d < 0.0 else d) <= TIME_TOLERANCE * (a_now if a_now > 1.0 else 1.0)):
             refusal = self._step_refusal(t, h)  # the slow path: find out why
             if refusal is not None:
                 if refusal is self._out_error and self._out_retry:

@@ -27,6 +27,7 @@ from pmlm_model.interfaces import plant as interface
 from pmlm_model.interfaces.var import OUTPUT, names
 
 _PLANT_FIELDS = tuple(f.name for f in fields(core.PlantParams) if f.init)
+_isfinite = math.isfinite
 
 #: Each output of the interface table: (slave, y, y_dot) -> value at the current point.
 _OUTPUTS = {
@@ -76,22 +77,24 @@ class PMLMPlant(Fmi2Slave):
         self._h_next = None
 
     def _step(self, t, h):
-        p = self._params()
+        p = self._po
+        if p is None:
+            p = self._params()
         v = self._val
         y, y_dot = self._state()
-        start = core.PlantState(t, y, y_dot)
-        v_dot, F_dot = self._rate("v"), self._rate("F_ext")
+        der = self._der  # the rates of v and F_ext over this step (none: held)
+        v_dot, F_dot = (der.get("v", 0.0), der.get("F_ext", 0.0)) if der else (0.0, 0.0)
         # the mass checked over the whole step first (refused whole, the state unchanged)
-        new, h_next = core.plant_step(p, start, v["v"], v["F_ext"], h, v["h_int"],
-                                      v["integrator"], v["tolerance"], self._h_next,
-                                      v_dot, F_dot)
-        if not (math.isfinite(new.y) and math.isfinite(new.y_dot)):
+        y1, yd1, h_next = core.plant_step_values(p, t, y, y_dot, v["v"], v["F_ext"], h,
+                                                 v["h_int"], v["integrator"],
+                                                 v["tolerance"], self._h_next, v_dot, F_dot)
+        if not (_isfinite(y1) and _isfinite(yd1)):
             name = "RODAS3" if v["integrator"] == core.RODAS3 else "RK4"
             raise ShorterStep(
                 f"the {name} integration over [{t!r}, {t + h!r}] s gave a non-finite state "
-                f"(y = {new.y!r} m, y_dot = {new.y_dot!r} m/s); reduce h_int"
+                f"(y = {y1!r} m, y_dot = {yd1!r} m/s); reduce h_int"
             )
-        self._y, self._y_dot = new.y, new.y_dot
+        self._y, self._y_dot = y1, yd1
         if h_next is not None:
             self._h_next = h_next
         if v_dot != 0.0 or F_dot != 0.0:  # the inputs now: the ramp's end

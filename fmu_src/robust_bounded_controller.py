@@ -19,6 +19,7 @@ and is 0 otherwise (y_dot, y_ref_ddot held).
 from __future__ import annotations
 
 from dataclasses import fields
+from operator import itemgetter
 
 from fmu_support import Fmi2Slave, ShorterStep, SlaveFailure
 
@@ -29,6 +30,7 @@ from pmlm_model.interfaces.var import OUTPUT, names
 _PARAM_FIELDS = tuple(f.name for f in fields(core.ControllerParams) if f.init)
 #: The interface's outputs, picked by name from core.ControlOutput.
 _PICK = tuple(core.ControlOutput._fields.index(n) for n in names(interface.VARIABLES, OUTPUT))
+_pick = itemgetter(*_PICK)
 _H_STABLE = names(interface.VARIABLES, OUTPUT).index("h_stable")
 
 
@@ -53,9 +55,9 @@ class RobustBoundedController(Fmi2Slave):
 
     def _compute_all(self):
         v = self._val
-        out = core.control(self._params(), v["y"], v["y_dot"], v["y_ref"], v["y_ref_dot"],
-                           v["y_ref_ddot"])
-        return tuple(out[i] for i in _PICK)
+        po = self._po
+        return _pick(core.control(po if po is not None else self._params(), v["y"],
+                                  v["y_dot"], v["y_ref"], v["y_ref_dot"], v["y_ref_ddot"]))
 
     def _output_rates(self):
         v = self._val
@@ -64,7 +66,7 @@ class RobustBoundedController(Fmi2Slave):
             self._rate("y", v["y_dot"]), self._rate("y_dot"),
             self._rate("y_ref", v["y_ref_dot"]), self._rate("y_ref_dot", v["y_ref_ddot"]),
             self._rate("y_ref_ddot"))
-        return tuple(out[i] for i in _PICK)
+        return _pick(out)
 
     def _initialize(self):
         self._params()

@@ -11,6 +11,7 @@ What destroys the instance (fmi2Fatal) runs in a subprocess.
 
 from __future__ import annotations
 
+import ctypes
 import json
 import math
 import subprocess
@@ -192,6 +193,38 @@ def test_non_finite_input_is_refused_until_corrected(fmus, target, bad):
             assert f"input {inp} = {bad!r}" in _refused_step(s)
         assert s.raw_set(inp, old) == OK and s.raw_step(s.t, 1e-3) == OK
         assert s.state_bytes() != before
+    finally:
+        s.close()
+
+
+def _set_reals(s, names, values):
+    """fmi2SetReal of several variables in one array (as a master sets its inputs)."""
+    n = len(names)
+    return s.raw("fmi2SetReal", (ctypes.c_uint * n)(*(s.vr[k] for k in names)), n,
+                 (ctypes.c_double * n)(*values))
+
+
+@FAST
+@given(k=st.integers(0, 4), bad=NON_FINITE)
+def test_a_non_finite_value_in_an_input_array_is_refused_alone(fmus, k, bad):
+    """The array path of fmi2SetReal: the finite values of the array are set, the
+    non-finite one is refused and logged, doStep is refused until it is corrected, and
+    the same array with finite values is then taken whole."""
+    s = _stepped(fmus, "RobustBoundedController")
+    names = ["y_ref", "y_ref_dot", "y_ref_ddot", "y", "y_dot"]
+    try:
+        good = [0.002, 0.01, -0.003, 0.001, 0.02]
+        assert _set_reals(s, names, good) == OK and s.gets(names) == good
+        old = s.get(names[k])
+        values = [0.003, 0.02, -0.001, 0.004, 0.03]
+        values[k] = bad
+        assert _set_reals(s, names, values) == OK
+        assert f"input {names[k]} = {bad!r} is not a finite number" in s.errors()[-1]
+        assert s.gets(names) == [old if j == k else x for j, x in enumerate(values)]
+        assert f"input {names[k]} = {bad!r}" in _refused_step(s)
+        values[k] = 0.005
+        assert _set_reals(s, names, values) == OK and s.gets(names) == values
+        assert s.raw_step(s.t, 1e-3) == OK
     finally:
         s.close()
 
