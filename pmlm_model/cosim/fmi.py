@@ -221,6 +221,10 @@ class Slave:
         #: fmi2GetRealOutputDerivatives(vr, n, order, value), bound like the step calls
         self.set_input_derivatives: Callable[..., int] = _not_instantiated
         self.get_output_derivatives: Callable[..., int] = _not_instantiated
+        #: True for an FMU built by pythonfmu (ours, or its own binary): each call runs the
+        #: slave's Python code in the calling thread, so the per-step calls keep the GIL
+        #: (``_hot``); any other FMU's calls release it, as fmpy's do
+        self.python_binary = (self.md.generationTool or "").startswith("PythonFMU")
 
     def check(self, call: str, status: int, t: float) -> None:
         """Raise FMUCallError naming ``call`` and ``t`` for a status >= fmi2Discard."""
@@ -247,13 +251,16 @@ class Slave:
                                + (f"; it logged: {logged}" if logged else "")) from None
         self._c = self._fmu.component
         f = self._functions
-        self.set_real = partial(f["fmi2SetReal"], self._c)
-        self.do_step = partial(f["fmi2DoStep"], self._c)
-        self.get_real = partial(f["fmi2GetReal"], self._c)
+        # the instance as a c_void_p: ctypes passes it as it is (an int is converted per call)
+        c = ctypes.c_void_p(self._c)
+        hot = partial(_hot, keep_gil=self.python_binary)
+        self.set_real = partial(hot(f["fmi2SetReal"]), c)
+        self.do_step = partial(hot(f["fmi2DoStep"]), c)
+        self.get_real = partial(hot(f["fmi2GetReal"]), c)
         if self.can_interpolate:
-            self.set_input_derivatives = partial(f["fmi2SetRealInputDerivatives"], self._c)
+            self.set_input_derivatives = partial(hot(f["fmi2SetRealInputDerivatives"]), c)
         if self.max_output_order:
-            self.get_output_derivatives = partial(f["fmi2GetRealOutputDerivatives"], self._c)
+            self.get_output_derivatives = partial(hot(f["fmi2GetRealOutputDerivatives"]), c)
 
     def set_value(self, name: str, value: Any, t: float) -> None:
         """Set one variable of any type (parameters, start values)."""
@@ -309,6 +316,26 @@ class Slave:
         self._c = None
         self.set_real = self.do_step = self.get_real = _not_instantiated
         self.set_input_derivatives = self.get_output_derivatives = _not_instantiated
+
+
+def _hot(fn: Any, keep_gil: bool) -> Any:
+    """The raw ctypes function ``fn`` (fmpy's, with its argtypes), or (``keep_gil``) the
+    same C function called without releasing the GIL (ctypes.PYFUNCTYPE).
+
+    fmpy loads a binary with CDLL: ctypes releases the GIL around every call, and a
+    pythonfmu binary takes it back at once (PyGILState_Ensure) to run the slave's Python
+    code, then both hand it back: two lock round trips per call for nothing. Keeping it
+    is safe for such a binary only: it runs Python in this thread (PyGILState_Ensure is
+    re-entrant), returns with no Python exception set (both wrappers clear what they
+    log; ctypes would raise a leftover one here) and calls the logger from this thread
+    (fmpy's logger callback takes the GIL re-entrantly too). An FMU that logs from a
+    thread of its own while the caller waits would deadlock, hence only pythonfmu FMUs.
+    Signals are handled as before: between bytecodes of the main thread, whether in the
+    master or in the slave's code."""
+    if not keep_gil:
+        return fn
+    proto = ctypes.PYFUNCTYPE(fn.restype, *fn.argtypes)
+    return proto(ctypes.cast(fn, ctypes.c_void_p).value)
 
 
 #: FMU objects of instances that returned fmi2Fatal; kept alive, never freed.
