@@ -6,8 +6,9 @@
 For each FMU folder given (default: the current build, pmlm_model.fmus.builder.ensure_fmus;
 folders given are used as they are, never rebuilt) and, unless ``--no-pythonfmu``, a copy
 of it with pythonfmu 0.7.0's own linux64 binary in place of the shipped one (what the
-win64 FMUs run on), each FMU is initialised and called through its raw fmi2 functions
-with preallocated ctypes buffers, as pmlm_model/cosim/fmi.py binds them:
+win64 FMUs run on), each FMU is initialised and called through the master's binding
+(pmlm_model/cosim/fmi.py ``Slave``: the raw fmi2 functions bound to the instance) with
+preallocated ctypes buffers, as the coupling calls them:
 
 - ``setReal``: every input the standard loop connects (a new value each call);
 - ``doStep``: h = 1e-4 s (the plant's includes its RODAS3 sub-steps);
@@ -31,8 +32,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from fmpy import extract
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -54,20 +54,16 @@ class Calls:
     """One initialised instance, its raw functions and ctypes buffers."""
 
     def __init__(self, path: Path, name: str) -> None:
-        d = extract(str(path))
-        md = read_model_description(d)
-        vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=d,
-                             modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName="bench")
-        self.fmu.instantiate()
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
-        self.c = self.fmu.component
-        f = self.fmu._functions
-        self.set, self.do, self.get = f["fmi2SetReal"], f["fmi2DoStep"], f["fmi2GetReal"]
-        self.status = f["fmi2GetRealStatus"]
+        from pmlm_model.cosim.fmi import FmuLog, Slave
+
+        self.slave = Slave("bench", name, path, extract(str(path)), FmuLog())
+        self.slave.instantiate()
+        self.slave.initialize(0.0, 1e9)
+        vr = {n: v.valueReference for n, v in self.slave.vars.items()}
+        self.set, self.do, self.get = self.slave.set_real, self.slave.do_step, \
+            self.slave.get_real
+        self.c = self.slave._c
+        self.status = self.slave._functions["fmi2GetRealStatus"]
         ins, outs = loop_variables(name)
         self.n_in, self.n_out = len(ins), len(outs)
         self.in_vr = (ctypes.c_uint * self.n_in)(*(vr[n] for n in ins))
@@ -79,42 +75,42 @@ class Calls:
     def setReal(self, n: int) -> float:  # noqa: N802 - the FMI name
         if not self.n_in:
             return float("nan")
-        set_, c, vr, k, buf = self.set, self.c, self.in_vr, self.n_in, self.in_buf
+        set_, vr, k, buf = self.set, self.in_vr, self.n_in, self.in_buf
         t0 = time.process_time()
         for i in range(n):
             buf[0] = 1e-3 * (i % 7)
-            set_(c, vr, k, buf)
+            set_(vr, k, buf)
         return time.process_time() - t0
 
     def doStep(self, n: int) -> float:  # noqa: N802
-        do, c, t = self.do, self.c, self.t
+        do, t = self.do, self.t
         t0 = time.process_time()
         for _ in range(n):
-            do(c, t, H, 1)
+            do(t, H, 1)
             t += H
         cpu = time.process_time() - t0
         self.t = t
         return cpu
 
     def getReal(self, n: int) -> float:  # noqa: N802
-        get, c, vr, k, buf = self.get, self.c, self.out_vr, self.n_out, self.out_buf
+        get, vr, k, buf = self.get, self.out_vr, self.n_out, self.out_buf
         t0 = time.process_time()
         for _ in range(n):
-            get(c, vr, k, buf)
+            get(vr, k, buf)
         return time.process_time() - t0
 
     def step(self, n: int) -> float:
-        set_, do, get, c, t = self.set, self.do, self.get, self.c, self.t
+        set_, do, get, t = self.set, self.do, self.get, self.t
         in_vr, n_in, in_buf = self.in_vr, self.n_in, self.in_buf
         vr, k, buf = self.out_vr, self.n_out, self.out_buf
         t0 = time.process_time()
         for i in range(n):
             if n_in:
                 in_buf[0] = 1e-3 * (i % 7)
-                set_(c, in_vr, n_in, in_buf)
-            do(c, t, H, 1)
+                set_(in_vr, n_in, in_buf)
+            do(t, H, 1)
             t += H
-            get(c, vr, k, buf)
+            get(vr, k, buf)
         cpu = time.process_time() - t0
         self.t = t
         return cpu
@@ -129,8 +125,7 @@ class Calls:
         return time.process_time() - t0
 
     def close(self) -> None:
-        self.fmu.terminate()
-        self.fmu.freeInstance()
+        self.slave.close()
 
 
 def folders_to_measure(dirs: list[str], pythonfmu: bool, tmp: Path) -> dict[str, dict]:
