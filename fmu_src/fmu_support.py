@@ -190,8 +190,6 @@ class Fmi2Slave(_PythonFmuSlave):
         # _vals; -> (name, the outputs it affects) of each Real input without min/max
         self._real_slot: dict[int, int] = {}
         self._real_input: dict[int, tuple[str, tuple[int, ...]]] = {}
-        #: value references of a set_real array -> its plan (``_set_plan``)
-        self._set_plans: dict[tuple, tuple[tuple[str, ...], tuple[int, ...]] | None] = {}
         i_out = 0
         for var in self.VARIABLES:
             cls = _TYPES[var.type]
@@ -251,8 +249,6 @@ class Fmi2Slave(_PythonFmuSlave):
         self._max_order = int(caps.get("maxOutputDerivativeOrder", 0))
         #: Real input name -> its rate for the next doStep (set_real_input_derivatives)
         self._der: dict[str, float] = {}
-        #: valid arrays of the derivative calls -> their variable names (_derivative_refs)
-        self._derivative_names: dict[tuple, tuple[str, ...]] = {}
         self._real_inputs = {v.name for v in self.VARIABLES
                              if v.causality == INPUT and v.type == REAL}
         self._out_position = {name: j for j, name in enumerate(self._out_names)}
@@ -483,44 +479,7 @@ class Fmi2Slave(_PythonFmuSlave):
     def get_string(self, vrs):
         return self._getter(STRING, vrs)
 
-    def _set_plan(self, vrs) -> tuple[tuple[str, ...], tuple[int, ...]] | None:
-        """(names, the outputs they affect) if every one of ``vrs`` is a Real input
-        without min/max (the per-step path of ``set_real``), else None; kept per array."""
-        try:
-            refs = tuple(vrs)
-            key = (refs, tuple(map(type, refs)))  # 1.0 == 1, but only an int is a reference
-            plan = self._set_plans.get(key)
-        except TypeError:  # an unhashable value reference: the slow path refuses it
-            return None
-        if plan is None and key not in self._set_plans:
-            fast = self._real_input
-            entries = [fast.get(vr) if type(vr) is int else None for vr in refs]
-            if None not in entries:
-                plan = (tuple(name for name, _ in entries),
-                        tuple(sorted({j for _, affects in entries for j in affects})))
-            if len(self._set_plans) < 16:
-                self._set_plans[key] = plan
-        return plan
-
     def set_real(self, vrs, values):
-        plan = self._set_plan(vrs)
-        if plan is not None and type(values) in (list, tuple) and len(values) == len(plan[0]):
-            try:
-                floats = list(map(float, values))
-            except (TypeError, ValueError):
-                floats = None
-            # a finite sum: no NaN and no infinity among them (else the loop below, which
-            # logs each)
-            if floats is not None and math.isfinite(sum(floats)):
-                names, affects = plan
-                bad = self._bad
-                if bad:
-                    for name in names:
-                        bad.pop(name, None)
-                self._val.update(zip(names, floats))
-                if self._vals is not None:
-                    self._input_changed(affects)
-                return
         fast = self._real_input
         val = self._val
         bad = self._bad
@@ -563,16 +522,7 @@ class Fmi2Slave(_PythonFmuSlave):
 
     def _derivative_refs(self, call: str, vrs, orders, allowed, max_order: int) -> list[str]:
         """The variable names of ``vrs``, each in ``allowed`` with an order in
-        1..max_order; otherwise log why and raise FmiError (``call`` returns fmi2Error).
-        Arrays found valid are kept (per call, value references, orders and their types)."""
-        try:
-            key = (call, tuple(vrs), tuple(orders), tuple(map(type, vrs)),
-                   tuple(map(type, orders)))
-            known_names = self._derivative_names.get(key)
-        except TypeError:  # not iterable, or unhashable items: the loop below says what
-            key = known_names = None
-        if known_names is not None:
-            return list(known_names)
+        1..max_order; otherwise log why and raise FmiError (``call`` returns fmi2Error)."""
         names = []
         for vr, order in zip(vrs, orders):
             known = self._names.get(vr) if isinstance(vr, int) else None
@@ -588,8 +538,6 @@ class Fmi2Slave(_PythonFmuSlave):
             names.append(known[0])
         if len(names) != len(vrs) or len(orders) != len(vrs):
             self._fail(f"{call}: {len(vrs)} value references, {len(orders)} orders", call)
-        if key is not None and len(self._derivative_names) < 16:
-            self._derivative_names[key] = tuple(names)
         return names
 
     def set_real_input_derivatives(self, vrs, orders, values):
