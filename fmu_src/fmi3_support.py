@@ -9,18 +9,22 @@ not by pythonfmu3.
 
 No equations live here: the slaves call ``core``.
 
-The FMI 3.0 boundary, within what pythonfmu3 0.3.4's binary allows (docs/fmus.md,
-"FMI 3.0"): a Python exception in any callback is fmi3Fatal (the binary then drops
-the instance), so nothing here raises in normal use. A non-finite input or
-parameter, or one outside the table's min/max, is logged with status fmi3Error
-(category ``logStatusError``) and refused: the previous value stays. A call that
+The FMI 3.0 boundary (docs/fmus.md, "FMI 3.0"): with the FMUs' x86_64-linux binary
+(pmlm_model/fmus/native/src/pmlm_fmi3.c) a Python exception in a callback is fmi3Error
+with its text logged and the instance stays usable; pythonfmu3 0.3.4's x86_64-windows
+DLL makes it fmi3Fatal and drops the instance. So nothing here raises in normal use.
+fmi3EnterInitializationMode's startTime arrives as ``setup_experiment(start_time)``
+(the native binary; pythonfmu3's DLL does not call it): the slave starts there.
+A non-finite input or parameter, or one outside the table's min/max, is logged with
+status fmi3Error (category ``logStatusError``) and refused: the previous value stays. A call that
 cannot be honoured (an unknown value reference, a parameter set after
 initialisation, an output set) is logged the same way and changes nothing. Outputs
 that cannot be computed at a point (the controller's measured y outside the bounds
 at a solver's trial point) are logged and NaN in Model Exchange, so the host's solver
 rejects the point. Only what cannot be computed at all (m(t) <= 0 in the plant's
 derivatives, an invalid parameter set at exitInitializationMode) raises after logging
-its reason, so the host stops with fmi3Fatal instead of integrating garbage.
+its reason, so the call returns fmi3Error (fmi3Fatal with pythonfmu3's DLL) instead of
+the host integrating garbage.
 """
 
 from __future__ import annotations
@@ -51,7 +55,8 @@ _FAMILY = {REAL: "float64", INTEGER: "int32", BOOLEAN: "boolean", STRING: "strin
 
 
 class FmiError(Exception):
-    """Raised from a callback once its reason is logged (pythonfmu3: fmi3Fatal)."""
+    """Raised from a callback once its reason is logged (fmi3Error; pythonfmu3's DLL:
+    fmi3Fatal)."""
 
 
 def family(var: Var) -> str:
@@ -271,6 +276,16 @@ class Fmi3SlaveBase(_PythonFmu3Base):
         self._set("string", vrs, values)
 
     # -- life cycle --------------------------------------------------------------
+
+    def setup_experiment(self, start_time):
+        """fmi3EnterInitializationMode's startTime: the slave's time from now on."""
+        t = float(start_time)
+        if not math.isfinite(t):
+            self._error(f"fmi3EnterInitializationMode(startTime = {t!r}): not a finite time "
+                        f"(refused, the time stays {self.time!r} s)")
+            return
+        self.time = t
+        self._cache = None
 
     def enter_initialization_mode(self):
         self._initialized = False

@@ -15,7 +15,11 @@ derived token): each FMU carries
 - the FMI 3.0 slave plumbing (fmu_src/fmi3_support.py) as ``resources/_pmlm_fmu3_<stamp>.py``,
 - its slave module (fmu_src/fmi3_<kind>_<model>.py) as
   ``resources/_pmlm_<kind>_<model>_<stamp>.py``,
-- pythonfmu3's binaries under ``binaries/x86_64-linux`` and ``binaries/x86_64-windows``.
+- ``binaries/x86_64-linux/<model>.so``: this project's plain-C FMI 3.0 front end
+  (pmlm_model/fmus/native/src/pmlm_fmi3.c: finds its Python, fmi3Error with the
+  instance usable after a Python exception, startTime reaches the slave, nothing runs
+  at process exit); ``binaries/x86_64-windows/<model>.dll``: pythonfmu3's prebuilt DLL,
+- ``resources/pmlm_python.txt``: the interpreter that built the FMU (for the native binary).
 
 The modelDescription.xml is written here from the interface table (value reference =
 row of the table; units, descriptions, min/max, enumeration types, ModelStructure
@@ -88,10 +92,19 @@ def _pythonfmu3_version() -> str:
 
 
 def _binaries3() -> list[tuple[Path, str, str]]:
-    """(file, FMI 3.0 platform folder, suffix) of pythonfmu3's prebuilt binaries."""
+    """(file, FMI 3.0 platform folder, suffix) of the FMUs' binaries: pythonfmu3's prebuilt
+    ones, x86_64-linux replaced by pmlm_model.fmus.native's pmlm_fmi3.so when it is shipped
+    for this pythonfmu3 version (see pmlm_model/fmus/native/README.md)."""
+    from .native import wrapper_binaries3
+
     root = _pythonfmu3_dir() / "resources" / "binaries"
+    ours = {(plat, suffix): entry for entry in wrapper_binaries3(_pythonfmu3_version())
+            for _, plat, suffix in (entry,)}
     out = []
     for plat, suffix in _PLATFORMS.items():
+        if (plat, suffix) in ours:
+            out.append(ours[(plat, suffix)])
+            continue
         found = sorted((root / plat).glob(f"*{suffix}"))
         if len(found) != 1:
             raise _b.BuildError(f"expected one pythonfmu3 binary in {root / plat}, found "
@@ -186,6 +199,9 @@ def _resources3(stamp: str, kind: str, name: str) -> tuple[dict[str, bytes], str
         files[f"{_module3(k, name, stamp)}.py"] = slave.encode("utf-8")
     module = _module3(kind, name, stamp)
     files["slavemodule.txt"] = module.encode()
+    from .native import HINT_FILE, python_hint
+
+    files[HINT_FILE] = python_hint()  # where the native binary may find a Python
     return files, module
 
 

@@ -1,11 +1,13 @@
-"""The FMUs' native binary (``src/pmlm_fmi2.c``, built by ``build_wrapper``).
+"""The FMUs' native binaries (``src/pmlm_fmi2.c``, ``src/pmlm_fmi3.c``, built by ``build_wrapper``).
 
 ``wrapper_binaries(pythonfmu_version)`` lists the shipped binaries that replace
 pythonfmu's prebuilt wrapper in an FMU: those recorded in ``wrapper.json`` for that
 pythonfmu version (the Fmi2Slave protocol they speak) whose file is present and has
 the recorded SHA-256. Each entry is ``(file, platform folder, suffix)``, as
 ``pmlm_model.fmus.builder`` lists pythonfmu's. Only linux64 is shipped; win64 keeps
-pythonfmu's DLL.
+pythonfmu's DLL. ``wrapper_binaries3(pythonfmu3_version)`` does the same for the FMI 3.0
+binary (the manifest's ``fmi3`` entry): x86_64-linux only, x86_64-windows keeps
+pythonfmu3's DLL.
 
 ``python_hint()`` is the text of ``resources/pmlm_python.txt``: the interpreter that
 built the FMU and its shared libpython, which the binary tries (third, after an
@@ -22,7 +24,8 @@ import sys
 import sysconfig
 from pathlib import Path
 
-__all__ = ["HINT_FILE", "MANIFEST", "libpython", "python_hint", "wrapper_binaries"]
+__all__ = ["HINT_FILE", "MANIFEST", "libpython", "python_hint", "wrapper_binaries",
+           "wrapper_binaries3"]
 
 _HERE = Path(__file__).resolve().parent
 MANIFEST = _HERE / "wrapper.json"
@@ -38,6 +41,21 @@ def wrapper_binaries(pythonfmu_version: str) -> list[tuple[Path, str, str]]:
         return []
     if info.get("pythonfmu") != pythonfmu_version:
         return []
+    return _present(info)
+
+
+def wrapper_binaries3(pythonfmu3_version: str) -> list[tuple[Path, str, str]]:
+    """The shipped FMI 3.0 binaries valid for this pythonfmu3 version (may be empty)."""
+    try:
+        info = json.loads(MANIFEST.read_text(encoding="utf-8")).get("fmi3") or {}
+    except (OSError, ValueError, AttributeError):
+        return []
+    if info.get("pythonfmu3") != pythonfmu3_version:
+        return []
+    return _present(info)
+
+
+def _present(info: dict) -> list[tuple[Path, str, str]]:
     out = []
     for rel, entry in sorted(info.get("binaries", {}).items()):
         f = _HERE / "binaries" / rel

@@ -1,6 +1,10 @@
-"""Build the FMUs' native binary ``binaries/linux64/pmlm_fmi2.so`` from ``src/pmlm_fmi2.c``.
+"""Build the FMUs' native binaries: ``binaries/linux64/pmlm_fmi2.so`` from ``src/pmlm_fmi2.c``
+(FMI 2.0) and ``binaries/x86_64-linux/pmlm_fmi3.so`` from ``src/pmlm_fmi3.c`` (FMI 3.0).
 
-    python -m pmlm_model.fmus.native.build_wrapper [--check] [--platform linux64|win64]
+    python -m pmlm_model.fmus.native.build_wrapper [--check] [--wrapper fmi2|fmi3]
+        [--platform linux64|win64|x86_64-linux]
+
+Without ``--wrapper`` and ``--platform`` both shipped binaries are built (or checked).
 
 The binary is plain C (no C++ runtime, no Python symbols: the Python C API is looked
 up when an FMU is instantiated, see the top of src/pmlm_fmi2.c), cross-compiled with
@@ -15,8 +19,9 @@ target, so that the result does not depend on the build machine:
 Without debug information, symbol table or build id, two builds with the same zig
 version give the same bytes wherever the source lies. ``--check`` builds into a
 temporary folder and compares with the shipped binary and ``wrapper.json``, and checks
-the binary: the 34 fmi2 functions exported, no Python symbol, no libpython, libstdc++ or
-libgcc_s dependency, no glibc symbol version above 2.17.
+the binary: the 34 fmi2 (75 fmi3) functions exported, no Python symbol, no libpython,
+libstdc++ or libgcc_s dependency, no glibc symbol version above 2.17. The FMI 3.0 binary
+is recorded under the manifest's ``fmi3`` key; the FMI 2.0 entries are unchanged.
 """
 
 from __future__ import annotations
@@ -46,6 +51,21 @@ CFLAGS = ["-std=c99", "-O2", "-g0", "-Wall", "-Wextra", "-Werror", "-shared", "-
 ALLOWED_NEEDED = {"libc.so.6", "libdl.so.2", "libpthread.so.0", "libm.so.6"}
 FMI2_FUNCTIONS = 34
 
+#: the FMI 3.0 front end (src/pmlm_fmi3.c) for pythonfmu3's Fmi3SlaveBase slaves
+SOURCE3 = HERE / "src" / "pmlm_fmi3.c"
+PYTHONFMU3_VERSION = "0.3.4"
+TARGETS3 = {
+    "x86_64-linux": {"file": "x86_64-linux/pmlm_fmi3.so",
+                     "target": f"x86_64-linux-gnu.{GLIBC_MAX}",
+                     "flags": ["-fPIC", "-fvisibility=hidden", "-Wl,--build-id=none"]},
+}
+FMI3_FUNCTIONS = 75
+#: wrapper -> (source, targets, exported-function prefix, number of exports, ELF platform)
+WRAPPERS = {
+    "fmi2": (SOURCE, TARGETS, "fmi2", FMI2_FUNCTIONS, "linux64"),
+    "fmi3": (SOURCE3, TARGETS3, "fmi3", FMI3_FUNCTIONS, "x86_64-linux"),
+}
+
 
 class WrapperBuildError(RuntimeError):
     """The compiler did not give a binary that passes the checks."""
@@ -71,26 +91,27 @@ def zig() -> list[str]:
     return [sys.executable, "-m", "ziglang"]
 
 
-def compile_wrapper(out: Path, platform: str = "linux64") -> dict:
-    """Compile src/pmlm_fmi2.c for ``platform`` into ``out``; the build facts."""
-    t = TARGETS[platform]
+def compile_wrapper(out: Path, platform: str = "linux64", wrapper: str = "fmi2") -> dict:
+    """Compile the wrapper's source for ``platform`` into ``out``; the build facts."""
+    source, targets = WRAPPERS[wrapper][:2]
+    t = targets[platform]
     out.parent.mkdir(parents=True, exist_ok=True)
     cmd = [*zig(), "cc", "-target", t["target"], *CFLAGS, *t["flags"], "-o", str(out),
-           str(SOURCE)]
+           str(source)]
     _run(cmd)
     for junk in out.parent.glob(out.stem + ".*"):  # zig's import library / pdb on win64
         if junk != out and junk.suffix in (".lib", ".pdb", ".a"):
             junk.unlink()
     version = _run([*zig(), "version"]).strip()
     return {"compiler": f"zig {version} cc", "target": t["target"],
-            "cflags": [*CFLAGS, *t["flags"]], "source_sha256": _sha256(SOURCE)}
+            "cflags": [*CFLAGS, *t["flags"]], "source_sha256": _sha256(source)}
 
 
 def _version_key(v: str) -> tuple[int, ...]:
     return tuple(int(x) for x in v.split("."))
 
 
-def elf_facts(path: Path) -> dict:
+def elf_facts(path: Path, prefix: str = "fmi2") -> dict:
     """What a linux64 binary needs and exports (readelf, objdump -T)."""
     dyn = _run(["readelf", "-dW", str(path)])
     needed = [ln.split("[", 1)[1].rstrip("]") for ln in dyn.splitlines() if "(NEEDED)" in ln]
@@ -106,19 +127,20 @@ def elf_facts(path: Path) -> dict:
     glibc = [v for k, v in versions if k == "GLIBC"]
     return {
         "needed": needed,
-        "exported_fmi2": len([e for e in exported if e.startswith("fmi2")]),
+        f"exported_{prefix}": len([e for e in exported if e.startswith(prefix)]),
         "undefined_python": sorted(u for u in undefined if u.startswith(("Py", "_Py"))),
         "glibc_max": glibc[-1] if glibc else None,
         "other_versions": [f"{k}_{v}" for k, v in versions if k != "GLIBC"],
     }
 
 
-def check_linux64(path: Path) -> dict:
+def check_linux64(path: Path, wrapper: str = "fmi2") -> dict:
     """Raise unless ``path`` runs on glibc 2.17 without libpython or a C++ runtime."""
-    f = elf_facts(path)
+    prefix, count = WRAPPERS[wrapper][2:4]
+    f = elf_facts(path, prefix)
     problems = []
-    if f["exported_fmi2"] != FMI2_FUNCTIONS:
-        problems.append(f"exports {f['exported_fmi2']} fmi2 functions, not {FMI2_FUNCTIONS}")
+    if f[f"exported_{prefix}"] != count:
+        problems.append(f"exports {f[f'exported_{prefix}']} {prefix} functions, not {count}")
     if f["undefined_python"]:
         problems.append(f"needs Python symbols at load time: {f['undefined_python'][:5]}")
     extra = [n for n in f["needed"] if n not in ALLOWED_NEEDED]
@@ -141,9 +163,10 @@ def pe_facts(path: Path) -> dict:
     return {"needed": dlls, "exported_fmi2": len(exports)}
 
 
-def build(platform: str, out: Path) -> dict:
-    entry = compile_wrapper(out, platform)
-    facts = check_linux64(out) if platform == "linux64" else pe_facts(out)
+def build(platform: str, out: Path, wrapper: str = "fmi2") -> dict:
+    entry = compile_wrapper(out, platform, wrapper)
+    elf = platform == WRAPPERS[wrapper][4]
+    facts = check_linux64(out, wrapper) if elf else pe_facts(out)
     return {"sha256": _sha256(out), **entry, **facts}
 
 
@@ -156,24 +179,72 @@ def manifest(entries: dict[str, dict]) -> dict:
     }
 
 
+def manifest3(entries: dict[str, dict]) -> dict:
+    """The manifest's ``fmi3`` entry."""
+    return {"wrapper": "pmlm_fmi3", "source": "src/pmlm_fmi3.c",
+            "pythonfmu3": PYTHONFMU3_VERSION, "binaries": entries}
+
+
+def _recorded(wrapper: str, rel: str) -> dict:
+    info = json.loads(MANIFEST.read_text())
+    if wrapper == "fmi3":
+        info = info.get("fmi3", {})
+    return info.get("binaries", {}).get(rel, {})
+
+
+def _record(wrapper: str, rel: str, entry: dict) -> None:
+    info = json.loads(MANIFEST.read_text()) if MANIFEST.is_file() else manifest({})
+    fmi3 = info.get("fmi3")
+    if wrapper == "fmi3":
+        fmi3 = manifest3({**(fmi3 or {}).get("binaries", {}), rel: entry})
+        new = manifest(info.get("binaries", {}))
+    else:
+        new = manifest({**info.get("binaries", {}), rel: entry})
+    if fmi3 is not None:
+        new["fmi3"] = fmi3
+    MANIFEST.write_text(json.dumps(new, indent=2) + "\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--platform", choices=sorted(TARGETS), default="linux64")
+    ap.add_argument("--wrapper", choices=sorted(WRAPPERS),
+                    help="fmi2 or fmi3 (default: both, or the one of --platform)")
+    ap.add_argument("--platform", choices=sorted({*TARGETS, *TARGETS3}),
+                    help="default: linux64 (fmi2) and x86_64-linux (fmi3)")
     ap.add_argument("--check", action="store_true",
                     help="rebuild into a temporary folder and compare with the shipped binary")
     ap.add_argument("--out", type=Path, help="write the binary here instead of binaries/ "
                                              "(wrapper.json is left alone)")
     args = ap.parse_args(argv)
-    rel = TARGETS[args.platform]["file"]
+    jobs = []
+    for w, (_, targets, _, _, default) in WRAPPERS.items():
+        if args.wrapper not in (None, w):
+            continue
+        if args.platform is None:
+            jobs.append((w, default))
+        elif args.platform in targets:
+            jobs.append((w, args.platform))
+    if not jobs:
+        ap.error(f"--platform {args.platform} is not a platform of --wrapper {args.wrapper}")
+    if args.out is not None and len(jobs) > 1:
+        ap.error("--out needs one binary: give --wrapper")
+    rc = 0
+    for w, platform in jobs:
+        rc = max(rc, _main_one(w, platform, args.check, args.out))
+    return rc
+
+
+def _main_one(wrapper: str, platform: str, check: bool, out: Path | None) -> int:
+    rel = WRAPPERS[wrapper][1][platform]["file"]
     shipped = HERE / "binaries" / rel
     try:
-        if args.check:
+        if check:
             with tempfile.TemporaryDirectory(prefix="pmlm_wrapper_check_") as tmp:
-                entry = build(args.platform, Path(tmp) / Path(rel).name)
-            recorded = json.loads(MANIFEST.read_text())["binaries"].get(rel, {})
+                entry = build(platform, Path(tmp) / Path(rel).name, wrapper)
+            recorded = _recorded(wrapper, rel)
             have = _sha256(shipped) if shipped.is_file() else None
             same = entry["sha256"] == recorded.get("sha256") == have
-            print(f"rebuilt {entry['sha256']}\nshipped {have}\nrecorded "
+            print(f"{rel}\nrebuilt {entry['sha256']}\nshipped {have}\nrecorded "
                   f"{recorded.get('sha256')}\n{'identical' if same else 'DIFFERENT'} "
                   f"({entry['compiler']}, {entry['target']}); needs {entry['needed']}, "
                   f"glibc <= {entry.get('glibc_max')}")
@@ -181,16 +252,14 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"(the shipped binary was built with {recorded.get('compiler')}: "
                       "install that zig version to compare)")
             return 0 if same else 1
-        out = args.out or shipped
-        entry = build(args.platform, out)
+        dest = out or shipped
+        entry = build(platform, dest, wrapper)
     except WrapperBuildError as exc:
         print(f"build_wrapper: {exc}", file=sys.stderr)
         return 1
-    if args.out is None:
-        info = json.loads(MANIFEST.read_text()) if MANIFEST.is_file() else manifest({})
-        info = manifest({**info.get("binaries", {}), rel: entry})
-        MANIFEST.write_text(json.dumps(info, indent=2) + "\n")
-    print(f"wrote {out} ({entry['sha256']}); needs {entry['needed']}")
+    if out is None:
+        _record(wrapper, rel, entry)
+    print(f"wrote {dest} ({entry['sha256']}); needs {entry['needed']}")
     return 0
 
 
