@@ -17,6 +17,11 @@ scipy, with the FMU's default parameters (= the core's defaults):
   with the inputs held over the step, as a co-simulation FMU sees them. So the
   artefact checks the FMU's integration inside a step (by default error-controlled
   RODAS3 sub-steps, ``core.plant_step``) as well as its wiring.
+- PMLMPlant, FMI 3.0 Model Exchange (``plant_me_case``): a staircase of inputs whose
+  steps sit on duplicated time stamps of the ``_in.csv`` file, which fmpy's Model
+  Exchange loop takes as input events (it stops its solver there and sets the new
+  value); between them the inputs are constant, so the same Radau solve per grid step
+  is exactly what the host's solver integrates.
 - RobustBoundedController: ``core.control`` (eq 25) on the held inputs.
 - Trajectory, Disturbance: ``core.Trajectory`` / ``core.PulseTrain``.
 - The container: the monolithic continuous-time closed loop (``monolithic.simulate``,
@@ -64,6 +69,7 @@ __all__ = [
     "export_crosscheck",
     "model_dir",
     "plant_case",
+    "plant_me_case",
     "trajectory_case",
     "write_case",
 ]
@@ -125,6 +131,9 @@ class Case:
     readme: str
     fmi_version: str = FMI_VERSION
     fmi_type: str = FMI_TYPE  #: "cs" or "me" (FMI 3.0 Model Exchange)
+    #: the ``_in.csv`` rows when they are not ``inputs`` on the grid: (time, name ->
+    #: values), a time repeated where an input steps (an input event)
+    input_rows: tuple[np.ndarray, dict[str, np.ndarray]] | None = None
 
 
 def held(u: np.ndarray) -> np.ndarray:
@@ -148,19 +157,12 @@ def _pulse(t: np.ndarray, start: float, width: float, peak: float) -> np.ndarray
 # -- the cases ----------------------------------------------------------------------
 
 
-def plant_case(fmu: Path) -> Case:
-    """PMLMPlant: a voltage profile through zero velocity and a push, Radau reference."""
+def _plant_reference(t: np.ndarray, v: np.ndarray, f_ext: np.ndarray,
+                     p: core.PlantParams) -> tuple[list[float], list[float]]:
+    """y, y_dot on the grid ``t``: eq (1)-(6) by Radau over each grid step [t_k, t_k+1]
+    with the inputs v[k], f_ext[k] constant over it, from rest at y = 0."""
     from scipy.integrate import solve_ivp
 
-    opt = RefOptions(0.0, 1.0, 1e-3)
-    t = opt.grid()
-    # +90 V (above the breakaway voltage R*fs/kf = 44.8 V), reversal to -90 V through
-    # zero velocity, back to 0 V (the carriage sticks), then a 12 N push (> fs = 8 N)
-    # from rest that breaks it away and lets it stick again
-    v = 90.0 * _cos_ramp(t, 0.0, 0.05) - 180.0 * _cos_ramp(t, 0.30, 0.45) \
-        + 90.0 * _cos_ramp(t, 0.70, 0.80)
-    f_ext = _pulse(t, 0.85, 0.10, 12.0)
-    p = core.PlantParams()
     y, yd = 0.0, 0.0
     ys, yds = [y], [yd]
     for k in range(t.size - 1):
@@ -177,6 +179,21 @@ def plant_case(fmu: Path) -> Case:
         y, yd = float(sol.y[0, -1]), float(sol.y[1, -1])
         ys.append(y)
         yds.append(yd)
+    return ys, yds
+
+
+def plant_case(fmu: Path) -> Case:
+    """PMLMPlant: a voltage profile through zero velocity and a push, Radau reference."""
+    opt = RefOptions(0.0, 1.0, 1e-3)
+    t = opt.grid()
+    # +90 V (above the breakaway voltage R*fs/kf = 44.8 V), reversal to -90 V through
+    # zero velocity, back to 0 V (the carriage sticks), then a 12 N push (> fs = 8 N)
+    # from rest that breaks it away and lets it stick again
+    v = 90.0 * _cos_ramp(t, 0.0, 0.05) - 180.0 * _cos_ramp(t, 0.30, 0.45) \
+        + 90.0 * _cos_ramp(t, 0.70, 0.80)
+    f_ext = _pulse(t, 0.85, 0.10, 12.0)
+    p = core.PlantParams()
+    ys, yds = _plant_reference(t, v, f_ext, p)
     vh, fh = held(v), held(f_ext)
     ref = {
         "y": np.array(ys),
@@ -201,6 +218,71 @@ def plant_case(fmu: Path) -> Case:
         "zero velocity. `y_ddot` at t_k is eq (1) with the inputs of t_k-1 (held).\n"
     )
     return Case("PMLMPlant", fmu, opt, {"v": v, "F_ext": f_ext}, ref, readme)
+
+
+#: The Model Exchange plant's staircase: (from time s, v V, F_ext N), each level held up
+#: to the next row; the same motion as plant_case's profile (breakaway, reversal through
+#: zero velocity, sticking, a push from rest), in steps.
+PLANT_ME_STEPS = ((0.0, 45.0, 0.0), (0.05, 90.0, 0.0), (0.30, -45.0, 0.0), (0.40, -90.0, 0.0),
+                  (0.70, 0.0, 0.0), (0.85, 0.0, 12.0), (0.95, 0.0, 0.0))
+
+
+def plant_me_case(fmu: Path) -> Case:
+    """PMLMPlant (FMI 3.0 Model Exchange): piecewise-constant inputs stepping at input
+    events (a time stamp written twice in ``_in.csv``), Radau reference."""
+    opt = RefOptions(0.0, 1.0, 1e-3)
+    t = opt.grid()
+    # the level of each grid step [t_k, t_k+1); the steps sit on grid points
+    level = np.searchsorted([round(a / opt.step) for a, _, _ in PLANT_ME_STEPS],
+                            np.arange(t.size), side="right") - 1
+    v = np.array([PLANT_ME_STEPS[i][1] for i in level])
+    f_ext = np.array([PLANT_ME_STEPS[i][2] for i in level])
+    p = core.PlantParams()
+    ys, yds = _plant_reference(t, v, f_ext, p)
+    ref = {
+        "y": np.array(ys),
+        "y_dot": np.array(yds),
+        # at t_k after the input event: the inputs of [t_k, t_k+1)
+        "y_ddot": np.array([core.acceleration(p, float(ti), a, b, float(c), float(d))
+                            for ti, a, b, c, d in zip(t, ys, yds, v, f_ext)]),
+        "F_fric": np.array([core.friction_force(p, b) for b in yds]),
+        "F_ripple": np.array([core.ripple_force(p, a) for a in ys]),
+        "m_actual": np.array([core.mass(p, float(ti)) for ti in t]),
+    }
+    # _in.csv: the grid, each grid point where a level starts written twice (the level
+    # before, then the new one), so that linear interpolation keeps every level flat
+    rows_t, rows_v, rows_f = [], [], []
+    for k, tk in enumerate(t):
+        if k > 0 and (v[k] != v[k - 1] or f_ext[k] != f_ext[k - 1]):
+            rows_t.append(tk)
+            rows_v.append(v[k - 1])
+            rows_f.append(f_ext[k - 1])
+        rows_t.append(tk)
+        rows_v.append(v[k])
+        rows_f.append(f_ext[k])
+    steps = ", ".join(f"{a:g} s: {b:g} V" + (f" and {c:g} N" if c else "")
+                      for a, b, c in PLANT_ME_STEPS)
+    readme = (
+        f"Inputs: a staircase, each level held until the next ({steps}): breakaway "
+        "(above R*fs/kf = 44.8 V), reversal through zero velocity, sticking at 0 V, a 12 N "
+        "push from rest (more than the static friction fs = 8 N). In `_in.csv` each step "
+        "is a time stamp written twice (the level before, then the new one): an input "
+        "event, at which fmpy's Model Exchange loop stops its solver and sets the new "
+        "value. Between steps the inputs are constant, so it does not matter that fmpy "
+        "sets inputs only at output points and events.\n\n"
+        "Reference: eq (1)-(6) with the FMU's default parameters (Table 1), solved by "
+        f"scipy Radau (rtol {RTOL:g}, atol {ATOL:g}) over each output step with that "
+        "step's level; the host's own solver (fmpy: CVode BDF at RelTol, absolute "
+        "tolerances RelTol times the FMU's nominals 0.01 m and 1 m/s) integrates the "
+        "same piecewise-smooth problem. `y_ddot` at t_k is eq (1) with the level that "
+        "starts at t_k (the output after the event). fmpy records the outputs at an input "
+        "event twice, before and after it: the first `y_ddot` there has the previous "
+        "level, so its max |difference| is the jump of eq (1) at that event (up to "
+        "kf 135 V / (R m(t)), about 17 m/s2); all other samples agree.\n"
+    )
+    return Case("PMLMPlant", fmu, opt, None, ref, readme,
+                input_rows=(np.array(rows_t), {"v": np.array(rows_v),
+                                               "F_ext": np.array(rows_f)}))
 
 
 def controller_case(fmu: Path, hold: bool = True) -> Case:
@@ -414,7 +496,7 @@ def _write_csv(path: Path, t: np.ndarray, columns: dict[str, np.ndarray]) -> Non
 def _readme(case: Case) -> str:
     o = case.opt
     files = [f"`{case.model}.fmu`", f"`{case.model}_ref.csv`", f"`{case.model}_ref.opt`"]
-    if case.inputs:
+    if case.inputs or case.input_rows:
         files.insert(1, f"`{case.model}_in.csv`")
     return (
         f"# {case.model}\n\n"
@@ -425,6 +507,7 @@ def _readme(case: Case) -> str:
         "Access 2022). Files: " + ", ".join(files) + ".\n\n"
         f"Run from {o.start:g} s to {o.stop:g} s with a communication step of {o.step:g} s"
         + (" and the inputs of the `_in.csv` file (sampled on that grid)" if case.inputs
+           else " and the inputs of the `_in.csv` file" if case.input_rows
            else "") + "; compare the outputs named in `_ref.csv`.\n\n"
         + case.readme
         + "\nCheck: `pmlm verify <this folder>` (fmpy simulate_fmu at StepSize, then fmpy's "
@@ -450,6 +533,8 @@ def _write_files(case: Case, d: Path) -> None:
     t = case.opt.grid()
     if case.inputs:
         _write_csv(d / f"{case.model}_in.csv", t, case.inputs)
+    elif case.input_rows:
+        _write_csv(d / f"{case.model}_in.csv", *case.input_rows)
     _write_csv(d / f"{case.model}_ref.csv", t, case.reference)
     (d / f"{case.model}_ref.opt").write_text(case.opt.text(), encoding="utf-8")
     (d / "README.md").write_text(_readme(case), encoding="utf-8")
@@ -474,11 +559,11 @@ def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
     leaves an earlier one as it was.
 
     ``fmi3``: also the FMI 3.0 FMUs (pmlm_model.fmus.builder3), under ``fmus/3.0/cs/``
-    (all four) and ``fmus/3.0/me/`` (controller, trajectory, disturbance), with the same
-    inputs and references (the Model Exchange controller's without the hold). Not the
-    Model Exchange plant: its inputs vary, and fmpy's Model Exchange loop sets inputs
-    only at output points, not at each solver right-hand side, so no reference states
-    what fmpy computes (docs/fmus.md; tests/test_fmi3_me.py checks that FMU instead).
+    and ``fmus/3.0/me/`` (all four each), with the same inputs and references (the Model
+    Exchange controller's without the hold), except the Model Exchange plant's: fmpy's
+    Model Exchange loop sets inputs only at output points and input events, not at each
+    solver right-hand side, so that case steps its inputs at input events
+    (``plant_me_case``).
     ``tick``: called with the model's name after each case is computed (a progress bar).
     """
     import contextlib
@@ -500,8 +585,7 @@ def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
         from ..fmus.builder3 import FMI3_KINDS, ensure_fmus3
 
         fmus3 = {kind: ensure_fmus3(kind) for kind in FMI3_KINDS}
-        models += [(n, "3.0", kind) for kind in FMI3_KINDS for n in _SINGLE
-                   if (kind, n) != ("me", "PMLMPlant")]
+        models += [(n, "3.0", kind) for kind in FMI3_KINDS for n in _SINGLE]
     with contextlib.ExitStack() as stack:
         folders = [stack.enter_context(OutputFolder(model_dir(dest, m, fmi_version=v,
                                                               fmi_type=k), "DEST", force))
@@ -519,12 +603,10 @@ def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
             done(fmu_name)
         cases.append(container)
         for kind, paths in fmus3.items():
-            makers = {"PMLMPlant": plant_case,
+            makers = {"PMLMPlant": plant_me_case if kind == "me" else plant_case,
                       "RobustBoundedController": partial(controller_case, hold=kind == "cs"),
                       "Trajectory": trajectory_case, "Disturbance": disturbance_case}
             for n in _SINGLE:  # the order of ``models``
-                if (kind, n) == ("me", "PMLMPlant"):
-                    continue
                 case = makers[n](paths[n])
                 case.fmi_version, case.fmi_type = "3.0", kind
                 cases.append(case)
