@@ -1108,7 +1108,7 @@ static fmi3Instance instantiate(int kind, fmi3String instanceName, fmi3String re
     c->kind = kind;
     PyGILState_STATE gs = P.PyGILState_Ensure();
     /* bytes -> str with surrogateescape: any instance name or path decodes */
-    PyObject *args = tuple_of(4, P.PyUnicode_DecodeFSDefault(c->name),
+    PyObject *args = tuple_of(4, P.PyUnicode_DecodeFSDefault(instanceName ? instanceName : ""),
                               P.PyUnicode_DecodeFSDefault(resources),
                               P.PyLong_FromLong(visible ? 1 : 0), P.PyLong_FromLong(kind));
     c->inst = P.PyObject_CallObject(g_instance_class, args);
