@@ -135,8 +135,12 @@ def test_cs_exception_in_a_plain_pythonfmu3_slave(tmp_path):
     the state set back, the instance steps again."""
     from pythonfmu3 import FmuBuilder
 
-    (tmp_path / "raiser.py").write_text(_RAISER)
-    built = Path(FmuBuilder.build_FMU(tmp_path / "raiser.py", dest=tmp_path / "built"))
+    # a module name of its own: the builder imports it, and it stays in sys.modules
+    (tmp_path / "raiser_fmi3.py").write_text(_RAISER)
+    try:
+        built = Path(FmuBuilder.build_FMU(tmp_path / "raiser_fmi3.py", dest=tmp_path / "built"))
+    finally:
+        sys.modules.pop("raiser_fmi3", None)
     fmu = tmp_path / "Raiser.fmu"
     with zipfile.ZipFile(built) as src, zipfile.ZipFile(fmu, "w") as dst:
         for item in src.infolist():
