@@ -80,7 +80,7 @@ def test_stress_pairs_differ_only_in_the_constraint(tag) -> None:
     assert a.fmus["controller"].parameters["constrained"] is True
     assert b.fmus["controller"].parameters["constrained"] is False
     assert a.checks.y_bounds == b.checks.y_bounds == (-0.101, 0.101)
-    assert a.experiment.algorithm == "implicit"
+    assert a.experiment.algorithm == "implicit2"
     # the reference's peak comes within the file's gap of y_max
     gap = 1e-3 if tag.endswith("_1mm") else 2e-4
     peak = Trajectory(**a.fmus["trajectory"].parameters).extremes()[1]

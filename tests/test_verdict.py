@@ -74,7 +74,7 @@ def test_sine_run_leads_with_the_claims_and_records_the_ultimate_error(tmp_path,
     assert all(ln.startswith("  note: ") for ln in notes), notes
     for ln in notes:
         assert re.fullmatch(r"  note: controller step above h_stable (for [\d.]+ s|at t = "
-                            r"[\d.e-]+ s), as expected with the implicit coupling", ln), ln
+                            r"[\d.e-]+ s), as expected with the implicit2? coupling", ln), ln
     warned = [w for w in s["warnings"] if w["expected"]]
     assert len(warned) == len(notes) and all("h_stable" in w["last_message"] for w in warned)
 

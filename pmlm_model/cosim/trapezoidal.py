@@ -24,6 +24,15 @@ difference of the coupled states between the predictor and the converged step; h
 that difference (``ESTIMATE_FRACTION``) is the O(h^3) estimate of the local coupling
 error, and the step size follows err^(-1/3).
 
+Hold or ramp, per step: the chord is stable at any step but not L-stable. Where the
+stiff loop near the bound relaxes within a step (a start transient, a push), the
+linear predictor overshoots and the estimate shrinks the steps to the relaxation
+time, while the backward hold damps the relaxation. From each step both estimates
+follow (``_hold_next``), and the next step takes the coupling with the longer
+predicted step: the ramp unless the hold's is twice as long (``HOLD_PREFERENCE``).
+A held step is the step of "implicit": held unknowns, held predictor, the whole
+difference as a first-order estimate, err^(-1/2).
+
 Per connection, from the modelDescription: an unknown that reaches an FMU that
 cannot interpolate is held there (backward hold) and predicted held (the forward
 hold), and an unknown whose FMU provides no output derivative is predicted held;
@@ -35,11 +44,12 @@ the run is the "implicit" run).
 from __future__ import annotations
 
 import ctypes
+import math
 from collections.abc import Callable
 from typing import Any
 
-from .adaptive import ImplicitStep, _error_norm
-from .coupling import States, ramp_step
+from .adaptive import GROW, SAFETY, ImplicitStep, _error_norm
+from .coupling import States, gauss_seidel_step, ramp_step
 from .plan import Plan, Port, Signal
 from .recorder import Recorder
 
@@ -95,11 +105,14 @@ class TrapezoidalStep(ImplicitStep):
     linearly over the step where the FMUs allow (module docstring)."""
 
     #: What the iteration may leave of the coupled states, in the error norm (the step
-    #: control accepts up to 1): a hundredth of the tolerance.
-    KAPPA = 1e-2
+    #: control accepts up to 1): a tenth of the tolerance.
+    KAPPA = 0.1
     #: The chord's own error as a fraction of its difference to the predictor's (module
     #: docstring): 1/3 in y_dot and 1/2 in y over a short step; the larger is taken.
     ESTIMATE_FRACTION = 0.5
+    #: How much longer the hold's predicted step must be than the ramp's for the next
+    #: step to hold (``_hold_next``).
+    HOLD_PREFERENCE = 2.0
 
     def __call__(self, plan: Plan, rec: Recorder,
                  progress: Callable[[int], None] | None) -> int:
@@ -136,6 +149,11 @@ class TrapezoidalStep(ImplicitStep):
         #: the first-order estimate as "implicit" takes it (whole, residual test only)
         self.fraction = self.ESTIMATE_FRACTION if self.coupling_order == 2 else 1.0
         self._rates_t: float | None = None
+        #: the coupling of the step being tried (True: the backward hold of "implicit")
+        #: and of the last trial (whose estimate the step factor is for)
+        self._hold = self._held_now = False
+        #: the unknowns at t, where the predictor starts
+        self._begin_u: list[float] | None = None
         self._slopes_h: float | None = None
         self._states = plan.state_outputs
         self._tol = (plan.experiment.tolerance, plan.experiment.abs_tolerance)
@@ -191,6 +209,7 @@ class TrapezoidalStep(ImplicitStep):
                                 for (_, src, i), k in zip(p.links, self._unknown_at[p.name])]
                        for p in self.ramped}
         self._history = []
+        self._begin_u = None
         if self._rates_t != t:
             # the interpolated inputs at their values at t first (the rates read below
             # depend on them: the plant's acceleration)
@@ -217,8 +236,51 @@ class TrapezoidalStep(ImplicitStep):
 
     def _trial(self, states: list[Signal], saved: States, t: float, h: float,
                rtol: float, atol: float) -> float:
-        err = super()._trial(states, saved, t, h, rtol, atol)
-        return err if self.coupling_order == 1 else self.fraction * err
+        raw = super()._trial(states, saved, t, h, rtol, atol)
+        if self.coupling_order == 1:
+            return raw
+        self._held_now = self._hold
+        self._hold = self._hold_next(raw, h)
+        return raw if self._held_now else self.fraction * raw
+
+    def _hold_next(self, raw: float, h: float) -> bool:
+        """Whether the next step holds (True) or ramps: the one this step predicts the
+        longer step for, the ramp unless the hold's is ``HOLD_PREFERENCE`` times longer.
+
+        The coupled states' difference to the predictor's (``raw``, in the error norm)
+        scales with the predictor's distance to the converged end values u*: d_lin for
+        the linear predictor u(t) + h u'(t) of the ramp, d_hold for the held u(t); a held
+        value moves the states about twice as much as the same change of a ramp's end
+        value (the mean of s/h over the step). So from one step both estimates follow:
+        ramp ``ESTIMATE_FRACTION`` raw (d_lin / d_hold, held), O(h^3), factor err^(-1/3);
+        hold 2 raw d_hold / d_lin (ramped), O(h^2), factor err^(-1/2). On a smooth stretch
+        the ramp's is far smaller; where the stiff loop relaxes within the step, the
+        linear predictor overshoots (h |u'| far above |u* - u(t)|) and the backward hold,
+        which damps the relaxation, takes the longer steps."""
+        end = self._history[-1][0] if self._history else None
+        if end is None or self._begin_u is None or not raw > 0.0:
+            return self._hold
+        d_lin = d_hold = 0.0
+        for a, b, rate in zip(self._begin_u, end, self._rates):
+            if rate is not None:
+                d_lin = max(d_lin, abs(a + h * rate - b))
+                d_hold = max(d_hold, abs(a - b))
+        if not (d_lin > 0.0 and d_hold > 0.0):
+            return self._hold
+        if self._hold:
+            err_hold, err_ramp = raw, self.fraction * raw * d_lin / (2.0 * d_hold)
+        else:
+            err_hold, err_ramp = 2.0 * raw * d_hold / d_lin, self.fraction * raw
+        f_hold = min(GROW, SAFETY / math.sqrt(err_hold))
+        f_ramp = min(GROW, SAFETY / err_ramp ** (1.0 / 3.0))
+        return f_hold > self.HOLD_PREFERENCE * f_ramp
+
+    def _factor(self, err: float) -> float:
+        """The step factor for the last trial's estimate: err^(-1/2) after a held step
+        (first order), err^(-1/3) after a ramped one."""
+        if self.coupling_order == 1:
+            return super()._factor(err)
+        return SAFETY / (math.sqrt(err) if self._held_now else err ** (1.0 / 3.0))
 
     def _initial_slopes(self, h: float) -> list[float | None]:
         """The last secant slopes of r(u) = u - G(u), rescaled to a step of h: G's
@@ -265,10 +327,17 @@ class TrapezoidalStep(ImplicitStep):
         return True
 
     def _step(self, ports: list[Port], t: float, h: float) -> None:
-        ramp_step(ports, t, h, self.starts, True)
+        if self._hold:
+            gauss_seidel_step(ports, t, h, True)
+        else:
+            ramp_step(ports, t, h, self.starts, True)
 
     def _predict(self, u: list[float], t: float, h: float) -> list[float]:
-        """The explicit predictor u(t) + h u'(t) (held where the rate is unknown)."""
+        """The explicit predictor u(t) + h u'(t) (held where the rate is unknown, or
+        the whole step is held)."""
+        self._begin_u = list(u)
+        if self._hold:
+            return u
         return [a if d is None else a + h * d for a, d in zip(u, self._rates)]
 
 
