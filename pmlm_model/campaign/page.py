@@ -100,6 +100,19 @@ def _replay_worst(spec: Any, seed: int, fmus: dict[str, Path], work: Path, tag: 
     return out
 
 
+def _plant_integrator(sc: Any) -> dict[str, Any]:
+    """The plant FMU's integrator settings in ``sc`` (its parameters, else the defaults)."""
+    from ..core import RODAS3
+    from ..cosim.catalog import PLANT
+    from ..interfaces import variables
+
+    given = sc.fmus[sc.instance_of(PLANT)].parameters
+    value = {v.name: given.get(v.name, v.start) for v in variables(PLANT)
+             if v.name in ("integrator", "tolerance", "h_int")}
+    return {"integrator": "RODAS3" if value["integrator"] == RODAS3 else "RK4",
+            "tolerance": value["tolerance"], "h_int": value["h_int"]}
+
+
 def _split_by_fmax(sides: list, f_max: float) -> list[dict[str, Any]]:
     """Violations of each controller among the samples whose push peak is within F_max
     and among those beyond it."""
@@ -207,6 +220,7 @@ def _collect(docs: Path, work: Path, samples: dict[str, int], workers: int,
         if sides[0][2] and "disturbance.amplitude" in sides[0][2][0]:
             data["split_by_f_max"] = {"F_max": f_max, "groups": _split_by_fmax(sides, f_max)}
         data["tag"] = tag
+        data["plant_integrator"] = _plant_integrator(sc)
         data["figures"] = {}
         for kind, src in (("margin", "versus_margin_hist.png"), ("scatter", "versus_scatter.png")):
             if (work / tag / src).is_file():
