@@ -276,3 +276,33 @@ def test_page_data_shows_the_claim_with_its_bounds() -> None:
     for r in data["runs"]:
         assert math.isfinite(r["margin"])
         assert r["passed"] == r["scenario"].endswith("_constrained")
+
+
+def _page_replays() -> list[tuple[str, dict]]:
+    return [(c["tag"], r) for c in _page_data()["comparisons"] for r in c["replays"]]
+
+
+@pytest.mark.parametrize("tag, recorded", _page_replays(),
+                         ids=[f"{t}-{r['scenario']}-{r['sample']}" for t, r in _page_replays()])
+def test_page_worst_samples_replay_to_their_rows(tag, recorded, fmus, tmp_path) -> None:
+    """docs/campaigns.md is a measurement of the code as it is: each pair's worst sample,
+    replayed alone by the code under test, gives the row the page reports (steps within
+    1 %, margin, y_max and MAXE within the campaign's absolute tolerance: a change of the
+    numerics fails here, a last-bit difference between machines does not)."""
+    from pmlm_model.campaign.replay import replay
+    from pmlm_model.campaign.spec import campaign_scenario, load_versus, versus_path
+    from pmlm_model.cosim.scenario import resolve_scenario
+
+    assert recorded["differs_from_campaign_row"] == []
+    a, b = PAIRS[tag]
+    path = resolve_scenario(a)
+    sc0, spec = load_campaign(path)
+    sc = campaign_scenario(sc0, spec)
+    side = sc if recorded["scenario"] == a else load_versus(sc, spec, versus_path(path, b))
+    assert side.name == recorded["scenario"]
+    row, _ = replay(side, spec, spec.seed or 0, recorded["sample"], fmus, tmp_path / "r",
+                    plots=False)
+    atol = side.experiment.abs_tolerance
+    assert row["steps"] == pytest.approx(recorded["steps"], rel=0.01)
+    for key in ("margin", "y_max", "maxe"):
+        assert row[key] == pytest.approx(recorded[key], abs=atol), key

@@ -41,6 +41,26 @@ def _range(r: Any, digits: int = 4) -> str:
     return "[" + ", ".join(_g(v, digits) for v in r) + "]" if r else "-"
 
 
+_ALGORITHM_TEXT = {
+    "implicit": "error-controlled steps, the held controller output iterated to its "
+                "end-of-step value",
+    "implicit2": "error-controlled steps, the controller output iterated to its end-of-step "
+                 "value and ramped into the plant over the step where the loop is smooth, "
+                 "held where it is stiff",
+}
+
+
+def _algorithms(rows: list[dict[str, Any]]) -> str:
+    """The algorithms of ``rows``, as `a` or `a`, `b`."""
+    return ", ".join(f"`{a}`" for a in sorted({r["algorithm"] for r in rows}))
+
+
+def _algorithm_text(data: dict[str, Any]) -> str:
+    """The stress runs' algorithm(s), each with what it does."""
+    return ", ".join(f"`{a}` ({_ALGORITHM_TEXT[a]})" if a in _ALGORITHM_TEXT else f"`{a}`"
+                     for a in sorted({r["algorithm"] for r in data["runs"]}))
+
+
 def _runs_table(data: dict[str, Any]) -> list[str]:
     out = ["| scenario | algorithm | steps | wall s | y_max mm | margin mm | MAXE mm "
            "| min h_stable s | passed |", "|---|---|---:|---:|---:|---:|---:|---:|---|"]
@@ -342,8 +362,7 @@ def render(data: dict[str, Any]) -> str:
         "pushes of 3 N toward the bound, just before and at the peak; Table 1 with the "
         "paper's dM = 5 sin(0.01 t); a 2 mm initial error; the paper's simulation gains "
         "(Kp 100, Kv 10, S 1, gamma 0.6954), F_max = 1 N, dM_max = 5 kg. All of them run "
-        "`implicit` (error-controlled steps, the held controller output iterated to its "
-        "end-of-step value), which is stable at any step: near the bound a fixed-step "
+        f"{_algorithm_text(data)}, which is stable at any step: near the bound a fixed-step "
         "co-simulation is not (see \"Sampling\" below). `pmlm run scenarios/stress_...`:",
         "",
         *_runs_table(data),
@@ -397,14 +416,15 @@ def render(data: dict[str, Any]) -> str:
             "",
             *_fmax_notes(data),
             f"**gamma small.** `{data['gamma']['scenario']}`, its nominal sample, with "
-            "`--set controller.gamma=...` (implicit); R, d_ and d_bar of eq (41)-(42) grow "
-            "as 1/gamma, computed on each run's own region:",
+            f"`--set controller.gamma=...` ({_algorithms(data['gamma']['runs'])}); R, d_ and "
+            "d_bar of eq (41)-(42) grow as 1/gamma, computed on each run's own region:",
             "",
             *_gamma_table(data),
             "",
             *_gamma_notes(data),
             f"**Sampling at h > h_stable.** `{data['sampling']['scenario']}`, its nominal "
-            "sample, at fixed Gauss-Seidel steps (zero-order hold) instead of implicit. "
+            "sample, at fixed Gauss-Seidel steps (zero-order hold) instead of "
+            f"{_algorithms(data['runs'])}. "
             "The controller reports `h_stable`, its estimate of the largest stable step at "
             "the current state (docs/design.md, \"Sampled-data stability near the bound\"); "
             "above it the sampled loop diverges, and the FMU refuses a y outside the "
@@ -414,7 +434,7 @@ def render(data: dict[str, Any]) -> str:
             "",
             "The proof is continuous-time; a zero-order hold adds tau(t_k) - tau(t), which "
             "is in neither Phi nor rho. The constraint of eq (10) holds for the "
-            "continuous-time loop (and the implicit master, which is stable at any step), "
+            "continuous-time loop (and the implicit couplings, stable at any step), "
             "not for a digital controller sampling at a fixed rate near the bound.",
             "",
             ]
