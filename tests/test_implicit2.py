@@ -5,6 +5,7 @@ predictor, and the per-connection fallback to the first order."""
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -88,3 +89,21 @@ def test_stress_window_keeps_the_bound(tmp_path, fmu_dir) -> None:
     """The stress scenario's peak 0.2 mm below the bound with the 3 N pushes on it."""
     s = _check(tmp_path, fmu_dir, STRESS, "--algorithm", "implicit2", "--stop", "1.7")
     assert s["metrics"]["y_max"] > 0.1007 and s["coupling_order"] == 2
+
+
+def test_holds_where_the_stiff_loop_relaxes_within_a_step(tmp_path, fmu_dir,
+                                                          monkeypatch) -> None:
+    """The constrained step's start (|v| ~ 1e4 V near the bound): the step-by-step choice
+    holds there, as "implicit" would, and takes far fewer steps than ramping throughout,
+    as close to the monolithic reference."""
+    from pmlm_model.cosim.trapezoidal import TrapezoidalStep
+
+    step = ROOT / "scenarios" / "paper_sim_step_constrained.toml"
+    args = ("--algorithm", "implicit2", "--stop", "0.1")
+    chosen = _check(tmp_path / "chosen", fmu_dir, step, *args)
+    monkeypatch.setattr(TrapezoidalStep, "HOLD_PREFERENCE", math.inf)
+    ramped = _check(tmp_path / "ramped", fmu_dir, step, *args)
+    assert chosen["coupling_order"] == ramped["coupling_order"] == 2
+    assert chosen["held_trials"] > 0 and ramped["held_trials"] == 0
+    assert chosen["steps"] < 0.8 * ramped["steps"], (chosen["steps"], ramped["steps"])
+    assert chosen["reference_max_abs_dy"] < 1e-4

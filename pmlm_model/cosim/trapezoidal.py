@@ -152,6 +152,7 @@ class TrapezoidalStep(ImplicitStep):
         #: the coupling of the step being tried (True: the backward hold of "implicit")
         #: and of the last trial (whose estimate the step factor is for)
         self._hold = self._held_now = False
+        self.held_trials = 0
         #: the unknowns at t, where the predictor starts
         self._begin_u: list[float] | None = None
         self._slopes_h: float | None = None
@@ -171,6 +172,8 @@ class TrapezoidalStep(ImplicitStep):
             return super().__call__(plan, rec, progress)
         finally:
             self.stats["coupling_order"] = self.coupling_order
+            if self.coupling_order == 2:
+                self.stats["held_trials"] = self.held_trials
 
     @staticmethod
     def _feed(port: Port, owners: dict[int, Port]) -> _Feed | None:
@@ -240,6 +243,7 @@ class TrapezoidalStep(ImplicitStep):
         if self.coupling_order == 1:
             return raw
         self._held_now = self._hold
+        self.held_trials += self._hold
         self._hold = self._hold_next(raw, h)
         return raw if self._held_now else self.fraction * raw
 
