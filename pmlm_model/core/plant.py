@@ -143,26 +143,21 @@ def acceleration_partials(
     Raises MassError if m(t) <= 0.
     """
     m_t = mass(p, t)
-    sin, cos = math.sin, math.cos
-    w, A1, A2, A3 = p.w, p.A1, p.A2, p.A3
-    wy = w * y
-    wy3, wy5 = 3.0 * wy, 5.0 * wy
-    ripple = A1 * sin(wy) + A2 * sin(wy3) + A3 * sin(wy5)
-    d_ripple = w * (A1 * cos(wy) + 3.0 * A2 * cos(wy3) + 5.0 * A3 * cos(wy5))
-    vs, fc, fv, v_eps = p.vs, p.fc, p.fv, p.v_eps
-    r = y_dot / vs
-    stribeck = (p.fs - fc) * math.exp(-r * r)
-    coulomb = fc + stribeck
-    sgn = math.tanh(y_dot / v_eps)
-    fric = coulomb * sgn + fv * y_dot
-    d_fric = -2.0 * r / vs * stribeck * sgn + coulomb * (1.0 - sgn * sgn) / v_eps + fv
-    kf, R = p.kf, p.R
-    kf_ke = kf * p.ke
-    rm = R * m_t
-    a = (kf * v - kf_ke * y_dot - R * (fric + ripple - F_ext)) / rm
-    dm_freq = p.dm_freq
-    m_dot = p.dm_amp * dm_freq * cos(dm_freq * t)
-    return a, -d_ripple / m_t, -(kf_ke + R * d_fric) / rm, -a * m_dot / m_t
+    wy = p.w * y
+    ripple = p.A1 * math.sin(wy) + p.A2 * math.sin(3.0 * wy) + p.A3 * math.sin(5.0 * wy)
+    d_ripple = p.w * (
+        p.A1 * math.cos(wy) + 3.0 * p.A2 * math.cos(3.0 * wy) + 5.0 * p.A3 * math.cos(5.0 * wy)
+    )
+    r = y_dot / p.vs
+    stribeck = (p.fs - p.fc) * math.exp(-r * r)
+    coulomb = p.fc + stribeck
+    sgn = math.tanh(y_dot / p.v_eps)
+    fric = coulomb * sgn + p.fv * y_dot
+    d_fric = -2.0 * r / p.vs * stribeck * sgn + coulomb * (1.0 - sgn * sgn) / p.v_eps + p.fv
+    rm = p.R * m_t
+    a = (p.kf * v - p.kf * p.ke * y_dot - p.R * (fric + ripple - F_ext)) / rm
+    m_dot = p.dm_amp * p.dm_freq * math.cos(p.dm_freq * t)
+    return a, -d_ripple / m_t, -(p.kf * p.ke + p.R * d_fric) / rm, -a * m_dot / m_t
 
 
 def force_slopes(p: PlantParams, y: float, y_dot: float) -> tuple[float, float]:
