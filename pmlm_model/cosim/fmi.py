@@ -185,7 +185,8 @@ class Slave:
     """One FMU instance: the FMI 2.0 co-simulation calls, nothing else.
 
     After ``instantiate`` the three calls of a macro step are bound to the
-    instance (``set_real``, ``do_step``, ``get_real``: fmpy's raw ctypes functions
+    instance (``set_real``, ``do_step``, ``get_real``: fmpy's raw ctypes functions,
+    for a pythonfmu FMU the same C functions called with the GIL kept (``_hot``),
     with the fmi2Component bound, no Python wrapper between): they return the
     FMI status, and ``check`` turns a status >= fmi2Discard into FMUCallError at
     the time the caller passes. Every other call checks its status itself.
