@@ -26,21 +26,13 @@ States = dict[str, Any]
 
 def gauss_seidel_step(ports: Sequence[Port], t: float, h: float, may_roll_back: bool) -> None:
     """Step ``ports`` (the plan's order, or a part of it) from t to t + h; each port
-    sees the outputs its predecessors produced in this step."""
-    no_prior = 0 if may_roll_back else 1
-    t_end = t + h
-    for port in ports:
-        links = port.links
-        if links:
-            buf = port.in_buf
-            for j, src, i in links:
-                buf[j] = src[i]
-            if (status := port.set_inputs()) > 1:
-                port.slave.check("fmi2SetReal", status, t)
-        if (status := port.do_step(t, h, no_prior)) > 1:
-            port.slave.check("fmi2DoStep", status, t)
-        if (status := port.read_step()) > 1:
-            port.slave.check("fmi2GetReal", status, t_end)
+    sees the outputs its predecessors produced in this step (``ramp_step`` with no
+    ramp: every input held)."""
+    ramp_step(ports, t, h, _NO_RAMPS, may_roll_back)
+
+
+#: ``ramp_step``'s starts when no port interpolates its inputs.
+_NO_RAMPS: dict[str, list[float]] = {}
 
 
 def ramp_step(ports: Sequence[Port], t: float, h: float, starts: dict[str, list[float]],

@@ -182,6 +182,21 @@ def _plant_reference(t: np.ndarray, v: np.ndarray, f_ext: np.ndarray,
     return ys, yds
 
 
+def _plant_outputs(p: core.PlantParams, t: np.ndarray, ys: list[float], yds: list[float],
+                   v: np.ndarray, f_ext: np.ndarray) -> dict[str, np.ndarray]:
+    """The plant's reference outputs on the grid from its states (ys, yds); y_ddot with the
+    inputs ``v``, ``F_ext`` given per grid point."""
+    return {
+        "y": np.array(ys),
+        "y_dot": np.array(yds),
+        "y_ddot": np.array([core.acceleration(p, float(ti), a, b, float(c), float(d))
+                            for ti, a, b, c, d in zip(t, ys, yds, v, f_ext)]),
+        "F_fric": np.array([core.friction_force(p, b) for b in yds]),
+        "F_ripple": np.array([core.ripple_force(p, a) for a in ys]),
+        "m_actual": np.array([core.mass(p, float(ti)) for ti in t]),
+    }
+
+
 def plant_case(fmu: Path) -> Case:
     """PMLMPlant: a voltage profile through zero velocity and a push, Radau reference."""
     opt = RefOptions(0.0, 1.0, 1e-3)
@@ -195,15 +210,7 @@ def plant_case(fmu: Path) -> Case:
     p = core.PlantParams()
     ys, yds = _plant_reference(t, v, f_ext, p)
     vh, fh = held(v), held(f_ext)
-    ref = {
-        "y": np.array(ys),
-        "y_dot": np.array(yds),
-        "y_ddot": np.array([core.acceleration(p, float(ti), a, b, float(c), float(d))
-                            for ti, a, b, c, d in zip(t, ys, yds, vh, fh)]),
-        "F_fric": np.array([core.friction_force(p, b) for b in yds]),
-        "F_ripple": np.array([core.ripple_force(p, a) for a in ys]),
-        "m_actual": np.array([core.mass(p, float(ti)) for ti in t]),
-    }
+    ref = _plant_outputs(p, t, ys, yds, vh, fh)
     readme = (
         "Inputs: `v` rises to +90 V (above the breakaway voltage R*fs/kf = 44.8 V), "
         "reverses to -90 V between 0.30 and 0.45 s (the velocity passes through zero), "
@@ -239,16 +246,8 @@ def plant_me_case(fmu: Path) -> Case:
     f_ext = np.array([PLANT_ME_STEPS[i][2] for i in level])
     p = core.PlantParams()
     ys, yds = _plant_reference(t, v, f_ext, p)
-    ref = {
-        "y": np.array(ys),
-        "y_dot": np.array(yds),
-        # at t_k after the input event: the inputs of [t_k, t_k+1)
-        "y_ddot": np.array([core.acceleration(p, float(ti), a, b, float(c), float(d))
-                            for ti, a, b, c, d in zip(t, ys, yds, v, f_ext)]),
-        "F_fric": np.array([core.friction_force(p, b) for b in yds]),
-        "F_ripple": np.array([core.ripple_force(p, a) for a in ys]),
-        "m_actual": np.array([core.mass(p, float(ti)) for ti in t]),
-    }
+    # y_ddot at t_k after the input event: the inputs of [t_k, t_k+1)
+    ref = _plant_outputs(p, t, ys, yds, v, f_ext)
     # _in.csv: the grid, each grid point where a level starts written twice (the level
     # before, then the new one), so that linear interpolation keeps every level flat
     rows_t, rows_v, rows_f = [], [], []
