@@ -2,8 +2,8 @@
 
 The stages of a run, one way (each module imports only modules above it in this list,
 and the helpers errors.py, catalog.py, validate.py, textfile.py, interrupt.py,
-fmu_file.py, budget.py (the memory budget), combinations.py (the load checks across
-instances), progress.py):
+fmu_file.py, unpacked.py (FMU files unpacked once per process), budget.py (the memory
+budget), combinations.py (the load checks across instances), progress.py):
 
     scenario.py      the scenario file, validated into a frozen Scenario (data)
     fmi.py           the FMI 2.0 binding of one instance (Slave) and the FMU log

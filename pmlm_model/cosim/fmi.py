@@ -27,7 +27,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from fmpy import calloc, free, read_model_description
+from fmpy import calloc, free
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -38,6 +38,7 @@ from fmpy.fmi2 import (
 from fmpy.fmi2 import printLogMessage as _fmpy_print
 
 from .errors import FMUCallError, FmuFileError, RunError
+from .unpacked import model_description
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 #: Distinct (instance, status, kind) entries kept; further kinds are only counted.
@@ -195,7 +196,7 @@ class Slave:
     def __init__(self, name: str, type_name: str, fmu_path: Path, unzip_dir: str,
                  log: FmuLog) -> None:
         self.name, self.type, self.path = name, type_name, fmu_path
-        self.md = read_model_description(str(fmu_path))
+        self.md = model_description(fmu_path)
         self.vars = {v.name: v for v in self.md.modelVariables}
         self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip_dir,
                               modelIdentifier=self.md.coSimulation.modelIdentifier,

@@ -13,11 +13,11 @@ import math
 from pathlib import Path
 from typing import Any
 
-from fmpy import read_model_description
 from fmpy.fmi3 import FMU3Model
 
 from .errors import FMUCallError, FmuFileError, RunError
 from .fmi import STATUS, FmuLog
+from .unpacked import model_description
 
 
 class MEInstance:
@@ -30,7 +30,7 @@ class MEInstance:
     def __init__(self, name: str, type_name: str, fmu_path: Path, unzip_dir: str,
                  log: FmuLog) -> None:
         self.name, self.type, self.path = name, type_name, fmu_path
-        self.md = read_model_description(str(fmu_path))
+        self.md = model_description(fmu_path)
         if self.md.fmiVersion != "3.0" or self.md.modelExchange is None:
             raise FmuFileError(fmu_path, "it is not an FMI 3.0 Model Exchange FMU")
         self.vars = {v.name: v for v in self.md.modelVariables}

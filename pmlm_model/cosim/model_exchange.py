@@ -21,14 +21,11 @@ from __future__ import annotations
 
 import ctypes
 import math
-import os
-import shutil
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from scipy.integrate import solve_ivp
 
 from .errors import FMUCallError, RunError, ScenarioError
@@ -38,6 +35,7 @@ from .plan import gauss_seidel_order, output_grid
 from .results import RunResult, evaluate
 from .scenario import Scenario
 from .system import check_names
+from .unpacked import unpacked
 
 #: Relative tolerance of the solver (the monolithic reference's rtol is 1e-8).
 RTOL = 1e-10
@@ -84,23 +82,16 @@ class ModelExchangeRun:
         self.sc = sc
         self.log = FmuLog()
         self.instances: dict[str, MEInstance] = {}
-        self._tmp = tempfile.mkdtemp(prefix="pmlm-me-")
         self.nfev = 0
-        unzipped: dict[str, str] = {}
-        try:
-            for inst in sc.fmus.values():
-                if inst.type not in fmu_paths:
-                    raise ScenarioError(sc.source, f"fmus.{inst.name}.type",
-                                        f"a built FMU ({', '.join(fmu_paths)})", inst.type)
-                path = Path(fmu_paths[inst.type])
-                if inst.type not in unzipped:  # (fmu_file.py checks FMI 2.0 files only)
-                    unzipped[inst.type] = extract(str(path), os.path.join(self._tmp, inst.type))
-                self.instances[inst.name] = MEInstance(inst.name, inst.type, path,
-                                                       unzipped[inst.type], self.log)
-            check_names(self.sc, self.instances)
-        except BaseException:
-            shutil.rmtree(self._tmp, ignore_errors=True)
-            raise
+        for inst in sc.fmus.values():
+            if inst.type not in fmu_paths:
+                raise ScenarioError(sc.source, f"fmus.{inst.name}.type",
+                                    f"a built FMU ({', '.join(fmu_paths)})", inst.type)
+            path = Path(fmu_paths[inst.type])
+            # (fmu_file.py checks FMI 2.0 files only)
+            self.instances[inst.name] = MEInstance(inst.name, inst.type, path,
+                                                   unpacked(path), self.log)
+        check_names(self.sc, self.instances)
 
     def initialize(self, start: float, stop: float) -> None:
         """Instantiate and initialise every instance; compile the right-hand side."""
@@ -209,7 +200,6 @@ class ModelExchangeRun:
     def close(self) -> None:
         for s in self.instances.values():
             s.close()
-        shutil.rmtree(self._tmp, ignore_errors=True)
 
 
 def run_model_exchange(sc: Scenario, fmu_paths: dict[str, Path] | None = None,

@@ -1,19 +1,16 @@
-"""The FMU instances of a scenario: unpacked, loaded, checked against the scenario,
-initialised and, at the end, freed (the coupling is plan.py's)."""
+"""The FMU instances of a scenario: unpacked (once per process, unpacked.py), loaded,
+checked against the scenario, initialised and, at the end, freed (the coupling is
+plan.py's)."""
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from pathlib import Path
-
-from fmpy import extract
 
 from .errors import FmuFileError, ScenarioError
 from .fmi import FmuLog, Slave
 from .fmu_file import check_fmu_file
 from .scenario import Scenario
+from .unpacked import unpacked
 
 
 def check_names(sc: Scenario, instances: dict) -> None:
@@ -40,26 +37,21 @@ class System:
         self.sc = sc
         self.log = FmuLog()
         self.slaves: dict[str, Slave] = {}
-        self._tmp = tempfile.mkdtemp(prefix="pmlm-cosim-")
         unzipped: dict[str, str] = {}
-        try:
-            for inst in sc.fmus.values():
-                if inst.type not in fmu_paths:
-                    raise ScenarioError(sc.source, f"fmus.{inst.name}.type",
-                                        f"a built FMU ({', '.join(fmu_paths)})", inst.type)
-                path = Path(fmu_paths[inst.type])
-                if inst.type not in unzipped:
-                    check_fmu_file(path)
-                    unzipped[inst.type] = extract(str(path), os.path.join(self._tmp, inst.type))
-                try:
-                    self.slaves[inst.name] = Slave(inst.name, inst.type, path,
-                                                   unzipped[inst.type], self.log)
-                except Exception as exc:  # noqa: BLE001 - fmpy raises plain Exception
-                    raise FmuFileError(path, f"loading its binary failed: {exc}") from None
-            check_names(self.sc, self.slaves)
-        except BaseException:
-            shutil.rmtree(self._tmp, ignore_errors=True)
-            raise
+        for inst in sc.fmus.values():
+            if inst.type not in fmu_paths:
+                raise ScenarioError(sc.source, f"fmus.{inst.name}.type",
+                                    f"a built FMU ({', '.join(fmu_paths)})", inst.type)
+            path = Path(fmu_paths[inst.type])
+            if inst.type not in unzipped:
+                check_fmu_file(path)
+                unzipped[inst.type] = unpacked(path)
+            try:
+                self.slaves[inst.name] = Slave(inst.name, inst.type, path,
+                                               unzipped[inst.type], self.log)
+            except Exception as exc:  # noqa: BLE001 - fmpy raises plain Exception
+                raise FmuFileError(path, f"loading its binary failed: {exc}") from None
+        check_names(self.sc, self.slaves)
 
     def initialize(self, start: float, stop: float) -> None:
         """Instantiate every instance, set its parameters, initialise it (FMI 2.0
@@ -71,7 +63,6 @@ class System:
             s.initialize(start, stop)
 
     def close(self) -> None:
-        """Terminate and free every instance (errors ignored), remove the unzipped FMUs."""
+        """Terminate and free every instance (errors ignored)."""
         for s in self.slaves.values():
             s.close()
-        shutil.rmtree(self._tmp, ignore_errors=True)

@@ -193,13 +193,28 @@ def _input_files() -> list[tuple[str, Path]]:
 
 
 def source_stamp() -> str:
-    """SHA-256 (hex) of every build input; its first 12 digits name the private modules."""
-    h = hashlib.sha256(BUILD_FORMAT.encode())
-    for label, path in _input_files():
-        data = path.read_bytes()
-        h.update(f"\0{label}\0{len(data)}\0".encode())
-        h.update(data)
-    return h.hexdigest()
+    """SHA-256 (hex) of every build input; its first 12 digits name the private modules
+    (hashed once per process while no input file changes: same size, modification time
+    and inode)."""
+    files = _input_files()
+    key = []
+    for label, path in files:
+        st = path.stat()
+        key.append((label, str(path), st.st_size, st.st_mtime_ns, st.st_ino))
+    key_t = tuple(key)
+    digest = _STAMPS.get(key_t)
+    if digest is None:
+        h = hashlib.sha256(BUILD_FORMAT.encode())
+        for label, path in files:
+            data = path.read_bytes()
+            h.update(f"\0{label}\0{len(data)}\0".encode())
+            h.update(data)
+        digest = _STAMPS[key_t] = h.hexdigest()
+    return digest
+
+
+#: source_stamp's digests by the inputs' (label, path, size, mtime, inode).
+_STAMPS: dict[tuple, str] = {}
 
 
 def _guid(digest: str, name: str) -> str:

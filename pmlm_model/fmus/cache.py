@@ -32,6 +32,9 @@ APP_NAME = "pmlm-model"
 DIGEST_DIGITS = 16
 
 _GUID_RE = re.compile(rb'\sguid="([^"]*)"')
+#: Files found whole with the expected GUID: (path, size, mtime, inode, GUID); a file
+#: that has not changed since is not read again in this process.
+_SOUND: set[tuple] = set()
 
 
 def cache_root() -> Path:
@@ -51,9 +54,17 @@ def cache_dir(digest: str) -> Path:
 
 def problem(path: Path, guid: str) -> str | None:
     """Why ``path`` is not the FMU with this GUID ("missing", a corrupt zip, another
-    GUID), or None if it is (every member's CRC checked)."""
+    GUID), or None if it is (every member's CRC checked, once per process while the
+    file does not change)."""
+    try:
+        st = path.stat()
+    except OSError:
+        return "missing"
     if not path.is_file():
         return "missing"
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns, st.st_ino, guid)
+    if key in _SOUND:
+        return None
     try:
         with zipfile.ZipFile(path) as zf:
             bad = zf.testzip()
@@ -68,4 +79,5 @@ def problem(path: Path, guid: str) -> str | None:
     got = m.group(1).decode(errors="replace") if m else None
     if got != guid:
         return f"stale (GUID {got}, expected {guid} for the current sources)"
+    _SOUND.add(key)
     return None

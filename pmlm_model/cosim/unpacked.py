@@ -1,0 +1,130 @@
+"""FMU files unpacked and parsed once per process.
+
+A run needs each FMU's files on disk (its binary is loaded from there) and its
+modelDescription. Unpacking and parsing again for every run would cost a run of a
+few hundred steps a good part of its time, and load another copy of the same
+binary (and of its Python slave module's search path) into the process every time:
+a campaign worker of 1,000 samples would hold 4,000 copies. So a file is unpacked
+once, into a folder of this process, and reused while the file is the same
+(path, size, modification time, inode): a rebuilt or replaced FMU file is unpacked
+anew. The folders are removed when the process exits; folders left by a process
+that died without exiting (SIGKILL) are removed by the next process that unpacks,
+once their owner is gone.
+
+An FMU must not write into its unpacked folder (its resources are read-only): the
+same folder serves every instance and run of that file in this process.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from fmpy import extract, read_model_description
+
+#: The mark of a folder of unpacked FMUs: its owner's process id and PID namespace.
+_OWNER = "pmlm-owner"
+_PREFIX = "pmlm-fmus-"
+
+_dirs: dict[tuple, str] = {}
+_descriptions: dict[tuple, Any] = {}
+_root: str | None = None
+
+
+def _key(path: Path) -> tuple:
+    st = path.stat()
+    return (str(path.resolve()), st.st_size, st.st_mtime_ns, st.st_ino, st.st_dev)
+
+
+def unpacked(path: str | Path) -> str:
+    """The folder that holds the files of the FMU ``path``, unpacked once per process."""
+    path = Path(path)
+    key = _key(path)
+    d = _dirs.get(key)
+    if d is not None and os.path.isfile(os.path.join(d, "modelDescription.xml")):
+        return d
+    d = extract(str(path), tempfile.mkdtemp(prefix=path.stem + "-", dir=_folder()))
+    _dirs[key] = d
+    return d
+
+
+def model_description(path: str | Path) -> Any:
+    """fmpy's ``read_model_description`` of the FMU ``path``, parsed once per process
+    (treat it as read-only: every run of that file shares it)."""
+    path = Path(path)
+    key = _key(path)
+    md = _descriptions.get(key)
+    if md is None:
+        md = _descriptions[key] = read_model_description(str(path))
+    return md
+
+
+def _folder() -> str:
+    """This process's folder of unpacked FMUs (created, and registered for removal at
+    exit, on first use; again if it was removed meanwhile)."""
+    global _root
+    if _root is not None and os.path.isdir(_root) and _owner(_root) == _me():
+        return _root
+    _remove_orphans()
+    _root = tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-")
+    Path(_root, _OWNER).write_text(" ".join(map(str, _me())), encoding="utf-8")
+    _dirs.clear()
+    atexit.register(_remove, _root, os.getpid())
+    return _root
+
+
+def _me() -> tuple[int, str]:
+    """This process: (process id, its PID namespace; "" where there is none to read)."""
+    try:
+        ns = os.readlink("/proc/self/ns/pid")
+    except OSError:
+        ns = ""
+    return os.getpid(), ns
+
+
+def _owner(folder: str) -> tuple[int, str] | None:
+    try:
+        pid, _, ns = Path(folder, _OWNER).read_text(encoding="utf-8").partition(" ")
+        return int(pid), ns
+    except (OSError, ValueError):
+        return None
+
+
+def _remove(folder: str, pid: int) -> None:
+    """Remove ``folder`` at exit, in the process that made it only (a forked child
+    that exits normally leaves its parent's folder alone)."""
+    if os.getpid() == pid:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # it exists (another user's, or not ours to signal)
+        return True
+    return True
+
+
+def _remove_orphans() -> None:
+    """Remove folders of unpacked FMUs whose owner process no longer runs: only folders
+    this module made (the name and the owner file both say so) by a process of this PID
+    namespace (a process of another container sharing the temporary folder is left
+    alone: its process ids mean nothing here)."""
+    me = _me()
+    try:
+        candidates = [p for p in Path(tempfile.gettempdir()).glob(f"{_PREFIX}*")
+                      if p.is_dir()]
+    except OSError:
+        return
+    for p in candidates:
+        owner = _owner(str(p))
+        if owner is None or owner == me or owner[1] != me[1] or not me[1]:
+            continue
+        if p.name.startswith(f"{_PREFIX}{owner[0]}-") and not _alive(owner[0]):
+            shutil.rmtree(p, ignore_errors=True)
