@@ -4,6 +4,7 @@ predictor, and the per-connection fallback to the first order."""
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 from pathlib import Path
@@ -54,16 +55,18 @@ def test_first_peak_second_order(tmp_path, fmu_dir, first_peak_implicit) -> None
 
 
 def _without(monkeypatch, model: str, attribute: str, value) -> None:
-    """FMUs of ``model`` read as if their modelDescription lacked a capability."""
-    read = fmi.read_model_description
+    """FMUs of ``model`` read as if their modelDescription lacked a capability (a copy:
+    the parsed one is shared by every run of the process)."""
+    read = fmi.model_description
 
-    def patched(path: str):
+    def patched(path):
         md = read(path)
         if md.modelName == model:
+            md = copy.deepcopy(md)
             setattr(md.coSimulation, attribute, value)
         return md
 
-    monkeypatch.setattr(fmi, "read_model_description", patched)
+    monkeypatch.setattr(fmi, "model_description", patched)
 
 
 @pytest.mark.parametrize("model, attribute, value", [

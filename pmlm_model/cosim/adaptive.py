@@ -201,25 +201,34 @@ class ImplicitStep(AdaptiveStep):
 
     The iteration starts from the explicit point with the secant slope of the
     previous step (so that its first correction is a Newton step already), and
-    ends when the residual is below ``RTOL`` (1 + |u|): for the controller's
-    voltage, 1e-6 V per volt, whose effect on the plant's state over a step is
-    orders of magnitude below the coupling error the step control accepts.
+    ends (``_converged``) when the residual is below ``RTOL`` (1 + |u|) (for the
+    controller's voltage, 1e-6 V per volt), or as soon as what is left of it would
+    move the coupled states by at most ``KAPPA`` of the tolerance: beyond that,
+    iterating changes the states by less than the step control ignores.
     """
 
     implicit = True
     #: Secant iterations per step, and the relative residual that ends them.
     MAX_ITER, RTOL = 12, 1e-6
+    #: What the iteration may leave of the coupled states, in the error norm (the step
+    #: control accepts up to 1): a tenth of the tolerance.
+    KAPPA = 0.1
 
     def __call__(self, plan: Plan, rec: Recorder,
                  progress: Callable[[int], None] | None) -> int:
         self.links = plan.feedthrough
         self.loop, self.sources = _partition(plan)
         self.slopes: list[float | None] = [None] * len(self.links)
+        self._states = plan.state_outputs
+        self._tol = (plan.experiment.tolerance, plan.experiment.abs_tolerance)
+        #: (unknowns, residual, coupled states) of each evaluation of this trial
+        self._history: list[tuple[list[float], list[float], list[float]]] = []
         return super().__call__(plan, rec, progress)
 
     def _trial(self, states: list[Signal], saved: States, t: float, h: float,
                rtol: float, atol: float) -> float:
         self._begin(t, h)
+        self._history = []
         if not self.links:
             self._step(self.order, t, h)
             return 0.0
@@ -258,7 +267,29 @@ class ImplicitStep(AdaptiveStep):
         return self.slopes
 
     def _converged(self, r: list[float], u: list[float]) -> bool:
-        return all(abs(q) <= self.RTOL * (1.0 + abs(a)) for q, a in zip(r, u))
+        """The residual is below ``RTOL`` (1 + |u|), or what is left of the iteration
+        moves the coupled states by at most ``KAPPA`` in the error norm. From the last
+        two evaluations (u0, x0), (u1, x1): the states move by about
+        |x1 - x0| |du / (u1 - u0)| for a change du of the unknowns, and what the secant
+        would still change, r1 over the residual's slope (>= 1 in the loop here), is at
+        most |r1|: the test is |x1 - x0| max |r1 / (u1 - u0)| <= KAPPA."""
+        if all(abs(q) <= self.RTOL * (1.0 + abs(a)) for q, a in zip(r, u)):
+            return True
+        if len(self._history) < 2:
+            return False
+        (u0, r0, x0), (u1, r1, x1) = self._history[-2], self._history[-1]
+        left = 0.0
+        for a0, a1, q1 in zip(u0, u1, r1):
+            if a0 == a1:
+                return False
+            left = max(left, abs(q1 / (a1 - a0)))
+        moved = _error_norm(x0, [(x1, k) for k in range(len(x1))], *self._tol)
+        if moved * left > self.KAPPA:
+            return False
+        # keep the secant slopes current for the next step (the loop would have)
+        self.slopes = [(q1 - q0) / (a1 - a0) if a1 != a0 and q1 != q0 else 1.0
+                       for a0, a1, q0, q1 in zip(u0, u1, r0, r1)]
+        return True
 
     def _residual(self, saved: States, u: list[float], t: float, h: float,
                   rewind: bool) -> list[float]:
@@ -269,7 +300,9 @@ class ImplicitStep(AdaptiveStep):
             buf[i] = val
         self._step(self.loop, t, h)
         self.iterations += 1
-        return [a - buf[i] for a, (buf, i) in zip(u, self.links)]
+        r = [a - buf[i] for a, (buf, i) in zip(u, self.links)]
+        self._history.append((u, r, [buf[i] for buf, i in self._states]))
+        return r
 
     def _damped(self, saved: States, u_prev: list[float], u_new: list[float],
                 t: float, h: float) -> tuple[list[float], list[float]]:

@@ -48,7 +48,7 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from .adaptive import GROW, SAFETY, ImplicitStep, _error_norm
+from .adaptive import GROW, SAFETY, ImplicitStep
 from .coupling import States, gauss_seidel_step, ramp_step
 from .plan import Plan, Port, Signal
 from .recorder import Recorder
@@ -104,9 +104,6 @@ class TrapezoidalStep(ImplicitStep):
     """The "implicit2" algorithm: ``ImplicitStep`` with the unknowns interpolated
     linearly over the step where the FMUs allow (module docstring)."""
 
-    #: What the iteration may leave of the coupled states, in the error norm (the step
-    #: control accepts up to 1): a tenth of the tolerance.
-    KAPPA = 0.1
     #: The chord's own error as a fraction of its difference to the predictor's (module
     #: docstring): 1/3 in y_dot and 1/2 in y over a short step; the larger is taken.
     ESTIMATE_FRACTION = 0.5
@@ -156,10 +153,6 @@ class TrapezoidalStep(ImplicitStep):
         #: the unknowns at t, where the predictor starts
         self._begin_u: list[float] | None = None
         self._slopes_h: float | None = None
-        self._states = plan.state_outputs
-        self._tol = (plan.experiment.tolerance, plan.experiment.abs_tolerance)
-        #: (unknowns, residual, coupled states) of each evaluation of this trial
-        self._history: list[tuple[list[float], list[float], list[float]]] = []
         self._rates: list[float | None] = []
         #: per ramped port, per link: the index of the unknown it carries (None: a source's)
         position = {(id(buf), i): k for k, (buf, i) in enumerate(plan.feedthrough)}
@@ -203,7 +196,10 @@ class TrapezoidalStep(ImplicitStep):
     def _begin(self, t: float, h: float) -> None:
         """The interpolated inputs' values at t (before any port steps: a source's output
         at t; an unknown's end value in the last accepted step), and the unknowns' rates
-        at t (once per t: a retried step starts from the same state)."""
+        at t (once per t: a retried step starts from the same state). The plant's inputs
+        stay continuous: a step's ramp starts from the end value u1 the last accepted
+        step converged to, what the plant saw, not from the controller's G(u1) = u1 - r1
+        (a jump the stiff loop near the bound is sensitive to)."""
         if t != self._trial_t and self._history:  # the last trial was accepted
             self._start_u = self._history[-1][0]
         self._trial_t = t
@@ -295,40 +291,6 @@ class TrapezoidalStep(ImplicitStep):
             self.slopes = [m if m is None else 1.0 - (1.0 - m) * k for m in self.slopes]
         self._slopes_h = h
         return self.slopes
-
-    def _residual(self, saved: States, u: list[float], t: float, h: float,
-                  rewind: bool) -> list[float]:
-        r = super()._residual(saved, u, t, h, rewind)
-        self._history.append((u, r, [buf[i] for buf, i in self._states]))
-        return r
-
-    def _converged(self, r: list[float], u: list[float]) -> bool:
-        """The residual test of "implicit", or: what is left of the iteration moves the
-        coupled states by at most ``KAPPA`` in the error norm. From the last two
-        evaluations (u0, x0), (u1, x1): the states move by about |x1 - x0| |du / (u1 - u0)|
-        for a change du of the unknowns, and what the secant would still change, r1 over
-        the residual's slope (>= 1 in the loop here), is at most |r1|: the test is
-        |x1 - x0| max |r1 / (u1 - u0)| <= KAPPA. The plant's inputs stay continuous: the
-        next step's ramp starts from u1, what the plant saw (``_begin``), not from the
-        controller's G(u1) = u1 - r1 (a jump the stiff loop near the bound is sensitive
-        to)."""
-        if super()._converged(r, u):
-            return True
-        if len(self._history) < 2 or self.coupling_order == 1:
-            return False
-        (u0, r0, x0), (u1, r1, x1) = self._history[-2], self._history[-1]
-        left = 0.0
-        for a0, a1, q1 in zip(u0, u1, r1):
-            if a0 == a1:
-                return False
-            left = max(left, abs(q1 / (a1 - a0)))
-        moved = _error_norm(x0, [(x1, k) for k in range(len(x1))], *self._tol)
-        if moved * left > self.KAPPA:
-            return False
-        # keep the secant slopes current for the next step (the loop would have)
-        self.slopes = [(q1 - q0) / (a1 - a0) if a1 != a0 and q1 != q0 else 1.0
-                       for a0, a1, q0, q1 in zip(u0, u1, r0, r1)]
-        return True
 
     def _step(self, ports: list[Port], t: float, h: float) -> None:
         if self._hold:
