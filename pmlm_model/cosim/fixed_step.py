@@ -2,16 +2,19 @@
 
 Each macro step: doStep of every port (coupling.py) -> advance the time -> track
 the bound signal -> record on the output grid. No restore follows a fixed step,
-so every doStep promises noSetFMUStatePriorToCurrentPoint.
+so every doStep promises noSetFMUStatePriorToCurrentPoint. A step that ends on the
+output grid reads every output of each port right after its doStep (one
+fmi2GetReal per port instead of the step's own and the recorder's).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
-from .coupling import gauss_seidel_step, jacobi_step, read_all
+from .coupling import gauss_seidel_step, jacobi_step
 from .interrupt import REQUESTED, stop_here
 from .plan import Plan
 from .recorder import Recorder
@@ -34,6 +37,8 @@ class FixedStep:
         n, h0, t0, stop, every = ex.n_steps, ex.step, ex.start, ex.stop, plan.grid.decimation
         step = jacobi_step if self.jacobi else gauss_seidel_step
         ports = plan.order
+        #: the same ports, reading every output in the step: for the steps that record
+        recording = [replace(p, read_step=p.read_all) for p in ports]
         tick = max(1, n // 200)
         lo, hi = math.inf, -math.inf
         bound_buf, bound_i = plan.bound if plan.bound else (None, 0)
@@ -45,7 +50,8 @@ class FixedStep:
                 h = h0 if k < n - 1 else stop - t
                 if stop_requested():
                     raise stop_here(t)
-                step(ports, t, h, False)
+                record = (k + 1) % every == 0 or k == n - 1
+                step(recording if record else ports, t, h, False)
                 t_next = t + h
                 if bound_buf is not None:
                     y = bound_buf[bound_i]
@@ -53,8 +59,7 @@ class FixedStep:
                         lo = y
                     if y > hi:
                         hi = y
-                if (k + 1) % every == 0 or k == n - 1:
-                    read_all(plan, t_next)
+                if record:
                     rec.sample(t_next)
                 if progress is not None and k % tick == 0:
                     progress(k)
