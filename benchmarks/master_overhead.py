@@ -12,7 +12,11 @@ shared machine); the table gives medians of wall time and of process CPU time pe
 2. the same four-FMU loop of no-op pythonfmu FMUs (same variables, nothing computed,
    built into a temp dir) on the shipped binary and on pythonfmu's: the floor that the
    binary and the master allow;
-3. fmpy.simulate_fmu on the plant FMU alone, and on the no-op plant (pythonfmu's binary).
+3. fmpy.simulate_fmu on the plant FMU alone, and on the no-op plant (pythonfmu's binary);
+4. the model work alone: the same loop on the core functions the FMUs call, no FMI
+   (pmlm_model.analysis.sampled.zoh_loop, what a fixed-step Gauss-Seidel co-simulation
+   of the four FMUs computes), measured in the same rounds: what the paper loop costs
+   at the very least, whatever the binary and the master.
 
 The goal printed last: the paper loop on the shipped binary no slower than the no-op
 loop on pythonfmu's binary.
@@ -48,6 +52,7 @@ class {name}(Fmi2Slave):
 
 PAPER, PAPER_STOCK = "paper loop, shipped binary", "paper loop, pythonfmu binary"
 NOOP, NOOP_STOCK = "no-op loop, shipped binary", "no-op loop, pythonfmu binary"
+MODEL = "model work alone (core, no FMI)"
 
 
 def build_noop(dest: Path) -> dict[str, Path]:
@@ -110,15 +115,36 @@ def loop_figures(repeats: int, stop: float = 0.5, step: float = 1e-4,
             ra, rb = first[a], first[b]
             assert all((ra.columns[k] == rb.columns[k]).all() for k in ra.columns), \
                 f"{a} and {b} differ"
-        wall: dict[str, list[float]] = {k: [] for k in cases}
-        cpu: dict[str, list[float]] = {k: [] for k in cases}
+        wall: dict[str, list[float]] = {k: [] for k in [*cases, MODEL]}
+        cpu: dict[str, list[float]] = {k: [] for k in [*cases, MODEL]}
         for _ in range(repeats):
             for label, (scen, paths) in cases.items():
                 c0 = time.process_time()
                 r = run_scenario(scen, paths, progress=False)
                 cpu[label].append((time.process_time() - c0) / n * 1e6)
                 wall[label].append(r.wall_time_s / n * 1e6)
-    return n, {k: (statistics.median(wall[k]), statistics.median(cpu[k])) for k in cases}
+            w, c = model_work(sc)
+            wall[MODEL].append(w / n * 1e6)
+            cpu[MODEL].append(c / n * 1e6)
+    return n, {k: (statistics.median(wall[k]), statistics.median(cpu[k])) for k in wall}
+
+
+def model_work(sc) -> tuple[float, float]:
+    """(wall s, CPU s) of the scenario's fixed-step loop on the core functions alone: the
+    plant step, the control law, the trajectory and the disturbance of every step, as
+    the FMUs compute them (pmlm_model.analysis.sampled.zoh_loop)."""
+    from pmlm_model.analysis.sampled import PlantNumerics, zoh_loop
+    from pmlm_model.cosim.reference import closed_loop
+
+    plant = sc.fmus["plant"].parameters
+    numerics = PlantNumerics(**{k: plant[k] for k in ("integrator", "h_int", "tolerance")
+                                if k in plant})
+    loop = closed_loop(sc)
+    ex = sc.experiment
+    w0, c0 = time.perf_counter(), time.process_time()
+    for _ in zoh_loop(loop, ex.step, ex.n_steps, ex.start, numerics):
+        pass
+    return time.perf_counter() - w0, time.process_time() - c0
 
 
 def simulate_figures(repeats: int, stop: float, step: float) -> dict[str, float]:
@@ -156,6 +182,10 @@ def summary(fig: dict[str, tuple]) -> list[str]:
         f"paper loop: shipped binary / pythonfmu's: {ratio(PAPER, PAPER_STOCK)}",
         f"paper loop (shipped) / no-op loop (pythonfmu's binary): {ratio(PAPER, NOOP_STOCK)} "
         "(goal <= 1.00)",
+        f"model work alone {fig[MODEL][1]:.1f} us/step of CPU = {ratio(MODEL, NOOP_STOCK)} "
+        f"of the pythonfmu no-op floor; with the shipped no-op loop's calls "
+        f"{fig[MODEL][1] + fig[NOOP][1]:.1f} us/step against the floor's "
+        f"{fig[NOOP_STOCK][1]:.1f}: the paper loop's lower bound on this binary and master",
     ]
 
 
