@@ -80,11 +80,11 @@ def _recorder(plan: Plan, feeder: Feeder | None = None) -> Recorder:
     a = 0
     for p in plan.ports:
         rec.sources.append((np.frombuffer(p.out_buf, dtype=np.float64), a, a + p.n_out,
-                            p.column_index))
+                            np.asarray(p.column_index, dtype=np.intp)))
         a += p.n_out
     if feeder is not None:
         n = len(feeder.names)
-        rec.sources.append((feeder.record_buf, a, a + n, list(range(n))))
+        rec.sources.append((feeder.record_buf, a, a + n, np.arange(n, dtype=np.intp)))
         rec.before = feeder.record
     return rec
 

@@ -19,8 +19,8 @@ class Recorder:
     time: np.ndarray = field(init=False)
     n: int = 0
     #: (numpy view of a port's output buffer, first column, end column, the buffer
-    #: positions of those columns)
-    sources: list[tuple[np.ndarray, int, int, list[int]]] = field(default_factory=list)
+    #: positions of those columns as an index array: numpy converts a list every time)
+    sources: list[tuple[np.ndarray, int, int, np.ndarray]] = field(default_factory=list)
     #: called with t before a sample copies the sources (an input file's values: inputs.py)
     before: Callable[[float], None] | None = None
 
