@@ -56,21 +56,31 @@ class RobustBoundedController(Fmi2Slave):
     def _compute_all(self):
         v = self._val
         po = self._po
-        return _pick(core.control(po if po is not None else self._params(), v["y"],
-                                  v["y_dot"], v["y_ref"], v["y_ref_dot"], v["y_ref_ddot"]))
+        if po is None:
+            po = self._params()
+        args = (v["y"], v["y_dot"], v["y_ref"], v["y_ref_dot"], v["y_ref_ddot"])
+        out = core.control(po, *args)
+        self._last_control = (po, args, out)  # for _output_rates at the same point
+        return _pick(out)
 
     def _output_rates(self):
         v = self._val
+        po = self._params()
+        args = (v["y"], v["y_dot"], v["y_ref"], v["y_ref_dot"], v["y_ref_ddot"])
+        last = getattr(self, "_last_control", None)
+        base = last[2] if last is not None and last[0] is po and last[1] == args else None
         out = core.control_rates(
-            self._params(), v["y"], v["y_dot"], v["y_ref"], v["y_ref_dot"], v["y_ref_ddot"],
+            po, *args,
             self._rate("y", v["y_dot"]), self._rate("y_dot"),
             self._rate("y_ref", v["y_ref_dot"]), self._rate("y_ref_dot", v["y_ref_ddot"]),
-            self._rate("y_ref_ddot"))
+            self._rate("y_ref_ddot"), base=base)
         return _pick(out)
 
     def _initialize(self):
         self._params()
         self._above = False
+        #: (parameters, inputs, core.ControlOutput) of the last control law evaluated
+        self._last_control = None
 
     def _step(self, t, h):
         h_stable = self._output_now(_H_STABLE)

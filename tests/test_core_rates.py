@@ -87,6 +87,8 @@ def test_control_rates_are_the_derivative_of_the_control_law(constrained) -> Non
         analytic = list(control_rates(cp, *u, *du))
         numeric = _fd(lambda x: list(control(cp, *x)), u, du)
         assert _close(analytic, numeric, 1e-5), (u, du, analytic, numeric)
+        # given control's output at the point (what the FMU has), the same numbers
+        assert list(control_rates(cp, *u, *du, base=control(cp, *u))) == analytic
 
 
 def test_control_rate_is_zero_at_the_voltage_limit() -> None:
@@ -96,6 +98,7 @@ def test_control_rate_is_zero_at_the_voltage_limit() -> None:
     assert out.v == -5.0 and out.tau < -5.0
     rates = control_rates(cp, *u, *du)
     assert rates.v == 0.0 and rates.tau != 0.0
+    assert control_rates(cp, *u, *du, base=out) == rates
 
 
 def test_plant_rates_are_the_derivative_of_the_outputs() -> None:

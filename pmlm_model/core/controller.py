@@ -150,6 +150,7 @@ def control_rates(
     d_y_ref: float,
     d_y_ref_dot: float,
     d_y_ref_ddot: float,
+    base: ControlOutput | None = None,
 ) -> ControlOutput:
     """Time derivatives of every output of ``control``, eq (25), by the chain rule.
 
@@ -157,9 +158,11 @@ def control_rates(
     y_dot; d_y_dot, y's acceleration; and so on); each output's rate is the sum of its
     analytic partials times them. Where eq (25) is not differentiable (v at the limit
     v_max, |.| in rho at 0, h_stable at its cap) the rate is the one of the branch
-    ``control`` takes. Raises BoundError as ``control`` does.
+    ``control`` takes. ``base``: ``control``'s output at the same point if the caller
+    has it (else computed here). Raises BoundError as ``control`` does.
     """
-    base = control(cp, y, y_dot, y_ref, y_ref_dot, y_ref_ddot)  # the branches it takes
+    if base is None:  # the branches control takes, and its rho
+        base = control(cp, y, y_dot, y_ref, y_ref_dot, y_ref_ddot)
     nom = cp.nominal
     if cp.constrained:
         lo, hi = cp.y_min, cp.y_max
