@@ -578,14 +578,13 @@ class Fmi2Slave(_PythonFmuSlave):
         if self._vals is not None and self._out_error is not None:
             self._fail(f"{call}: the outputs cannot be computed: {self._out_error}", call)
         try:
-            rates = self._output_rates()
+            rates = self._output_rates_of(names)
         except core.PMLMError as exc:
             self._fail(f"{call}: {exc}", call)
         except Exception as exc:  # noqa: BLE001 - never let pythonfmu see an exception
             self._fail(f"{call} failed: {exc!r}", call)
         out = []
-        for name in names:
-            x = rates[self._out_position[name]]
+        for name, x in zip(names, rates):
             if not math.isfinite(x):
                 self._fail(f"{call}: the rate of output {name} = {x!r} is not a finite number",
                            call)
@@ -602,6 +601,13 @@ class Fmi2Slave(_PythonFmuSlave):
         """The time derivative of every output at the current point, in table order
         (maxOutputDerivativeOrder >= 1; raise core.PMLMError)."""
         raise NotImplementedError
+
+    def _output_rates_of(self, names: list[str]) -> list[float]:
+        """The time derivatives of the outputs ``names`` at the current point (default:
+        picked from ``_output_rates``; a slave may compute fewer)."""
+        rates = self._output_rates()
+        position = self._out_position
+        return [rates[position[n]] for n in names]
 
     def _shorter_step_may_succeed(self, exc: Exception) -> bool:
         """True if the failure ``exc`` of a doStep or of an output may pass with a shorter

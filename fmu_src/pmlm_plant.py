@@ -12,7 +12,8 @@ Input derivatives (canInterpolateInputs): with rates of v and F_ext set for a do
 ``core.plant_step`` integrates with the inputs varying linearly over it (``core.Ramp``),
 and the held inputs after the step are their values at its end. Without rates (the
 default, and after each doStep) the inputs are held, as before. Output derivatives
-(order 1): ``core.plant_rates`` at the current point.
+(order 1): ``core.plant_rates`` at the current point (y's and y_dot's alone: y_dot and
+``core.acceleration``).
 """
 
 from __future__ import annotations
@@ -45,6 +46,8 @@ _I_Y, _I_Y_DOT = (names(interface.VARIABLES, OUTPUT).index(n) for n in ("y", "y_
 #: Position of each output's rate in the tuple of core.plant_rates, in table order.
 _RATES = ("y", "y_dot", "y_ddot", "F_fric", "F_ripple", "m_actual")
 _RATE_INDEX = tuple(_RATES.index(n) for n in names(interface.VARIABLES, OUTPUT))
+#: The outputs whose rates are the state's: (y_dot, y_ddot).
+_STATE_RATES = frozenset(("y", "y_dot"))
 
 
 class PMLMPlant(Fmi2Slave):
@@ -99,6 +102,17 @@ class PMLMPlant(Fmi2Slave):
             self._h_next = h_next
         if v_dot != 0.0 or F_dot != 0.0:  # the inputs now: the ramp's end
             v["v"], v["F_ext"] = core.Ramp(t, v["v"], v["F_ext"], v_dot, F_dot).at(t + h)
+
+    def _output_rates_of(self, names):
+        """Only y's and y_dot's (what a master passes on to the controller): y_dot and
+        the acceleration, ``core.acceleration`` (bit for bit the ``a`` of
+        ``core.plant_rates``); any other output: ``core.plant_rates``."""
+        if not _STATE_RATES.issuperset(names):
+            return super()._output_rates_of(names)
+        y, y_dot = self._state()
+        v = self._val
+        a = core.acceleration(self._params(), self._t, y, y_dot, v["v"], v["F_ext"])
+        return [y_dot if n == "y" else a for n in names]
 
     def _output_rates(self):
         y, y_dot = self._state()

@@ -77,6 +77,11 @@ def test_plant_output_derivatives(fmus) -> None:
         s.set("v", 10.0)
         got = s.fmu.getRealOutputDerivatives([s.vr["y"], s.vr["y_dot"]], [1, 1])
         assert list(got) == [0.02, s.get("y_ddot")]
+        # the state's rates alone (computed without the rest) are those of the full set
+        names = ["y", "y_dot", "y_ddot", "F_fric", "F_ripple", "m_actual"]
+        full = s.fmu.getRealOutputDerivatives([s.vr[n] for n in names], [1] * 6)
+        assert list(full[:2]) == list(got)
+        assert list(s.fmu.getRealOutputDerivatives([s.vr["y_dot"]], [1])) == [got[1]]
     finally:
         s.close()
 
