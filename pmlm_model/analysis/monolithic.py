@@ -18,7 +18,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from ..core import (
     ControllerParams,
@@ -115,6 +114,8 @@ def simulate(
     RuntimeError if the solver fails. ``progress``: called with the time of every
     right-hand side evaluation (a progress bar; it changes nothing of the solution).
     """
+    from scipy.integrate import solve_ivp  # here: importing this module needs no scipy
+
     if not t_stop > t_start:
         raise ValueError(f"t_stop = {t_stop!r} must be > t_start = {t_start!r}")
     if not dt_out > 0.0:

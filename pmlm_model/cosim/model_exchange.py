@@ -26,7 +26,6 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import read_model_description
-from scipy.integrate import solve_ivp
 
 from .errors import FMUCallError, RunError, ScenarioError
 from .fmi import FmuLog
@@ -206,6 +205,8 @@ def run_model_exchange(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
                        progress: bool = True) -> RunResult:
     """Run ``sc`` through the Model Exchange FMUs under one stiff solver; checks evaluated
     (as master.run_scenario). An FMU failure stops the run and keeps what was recorded."""
+    from scipy.integrate import solve_ivp  # here: a co-simulation run needs no scipy
+
     paths = model_exchange_fmus(fmu_paths)
     ex = sc.experiment
     grid = output_grid(ex, True)
