@@ -27,6 +27,8 @@ PAIRS = {
 }
 #: Scenarios whose explicit ("adaptive") and implicit runs are compared.
 ALGORITHM_COMPARISON = ("paper_sim_step_constrained", "paper_sim_sine_constrained")
+#: The variable-step algorithms compared on them.
+COMPARED_ALGORITHMS = ("adaptive", "implicit", "implicit2")
 
 #: Why what we measured differs from what the paper says, scenario by scenario.
 EXPLAIN = {
@@ -51,9 +53,10 @@ EXPLAIN = {
         "Matches: inside the bounds throughout and peak 100 mm. The initial 50 mm error "
         "decays more slowly than the paper's 0.2 s, for the same reason as in the step case "
         "(rate S = 1): the steady column (from 2 s on) still holds its tail. The ultimate "
-        "error of this co-simulation (checked against 0.05 mm, scenario file) is about twice "
-        "the paper's +-0.02 mm: it is the implicit coupling's tolerance 3e-3, the size of "
-        "max |dy|; the monolithic reference itself is inside the paper's +-0.02 mm."),
+        "error of this co-simulation (the second-order coupling implicit2) and of the "
+        "monolithic reference are inside the paper's +-0.02 mm; the first-order implicit "
+        "coupling at the same tolerance differs from the reference by more than that (max dy "
+        "in the algorithm comparison below), hence the scenario file's limit of 0.05 mm."),
     "paper_exp_step_unconstrained": (
         "The paper's figure is measured on its rig; in this model the baseline with "
         "Kp = 120 behaves like the simulation case: no overshoot, slow approach."),
@@ -102,7 +105,7 @@ def case_folders(work: Path, compare_algorithms: bool = True) -> dict[str, Any]:
     names = [f"{n}-{load_scenario(resolve_scenario(n)).experiment.algorithm}"
              for names in PAIRS.values() for n in names]
     if compare_algorithms:
-        names += [f"{n}-{alg}" for n in ALGORITHM_COMPARISON for alg in ("adaptive", "implicit")]
+        names += [f"{n}-{alg}" for n in ALGORITHM_COMPARISON for alg in COMPARED_ALGORITHMS]
     folders: dict[str, Any] = {}
     try:
         for n in dict.fromkeys(names):
@@ -233,7 +236,7 @@ def _collect(docs: Path, work: Path, compare_algorithms: bool, stability: bool, 
     comparison = []
     if compare_algorithms:
         for name in ALGORITHM_COMPARISON:
-            for alg in ("adaptive", "implicit"):
+            for alg in COMPARED_ALGORITHMS:
                 row = next((r for r in rows if r["scenario"] == name and r["algorithm"] == alg),
                            None)
                 if row is None:
@@ -332,16 +335,18 @@ def render(data: dict[str, Any]) -> str:
         out.append("")
     if data["algorithm_comparison"]:
         out += [
-            "## Explicit variable steps against the implicit coupling",
+            "## Explicit variable steps against the implicit couplings",
             "",
-            "Both are error-controlled with rollback (fmi2GetFMUstate/fmi2SetFMUstate), "
-            "with the scenario's tolerances on the plant's y and y_dot (3e-3 relative, 1e-6 "
-            "absolute). `adaptive` keeps the zero-order-hold coupling, estimates the error by "
-            "step doubling and never steps beyond the controller's `h_stable`; `implicit` "
-            "iterates the held controller output to its end-of-step value (a secant "
-            "iteration with rollback), so its steps are not bounded by h_stable, and "
-            "estimates the error from the difference between its explicit predictor and the "
-            "converged step.",
+            "All three are error-controlled with rollback (fmi2GetFMUstate/fmi2SetFMUstate), "
+            "with the scenario's tolerances on the plant's y and y_dot (relative and "
+            "absolute, scenario file). `adaptive` keeps the zero-order-hold coupling, "
+            "estimates the error by step doubling and never steps beyond the controller's "
+            "`h_stable`; `implicit` iterates the held controller output to its end-of-step "
+            "value (a secant iteration with rollback), so its steps are not bounded by "
+            "h_stable, and estimates the error from the difference between its explicit "
+            "predictor and the converged step; `implicit2` ramps the controller output over "
+            "the step where the FMUs can interpolate their inputs (second order) and holds "
+            "it where the loop is stiff (docs/design.md, \"Co-simulation algorithms\").",
             "",
             "| scenario | algorithm | accepted | rejected | smallest step s | wall s "
             "| max dy m |",
@@ -355,10 +360,10 @@ def render(data: dict[str, Any]) -> str:
                 "page); the step counts are the load-independent comparison. The explicit "
                 "steps stay below h_stable, microseconds near the bound, for as long as the "
                 "trajectory stays there; the implicit ones are limited by accuracy only.",
-                "", "The paper scenarios therefore use `implicit` where the trajectory comes "
-                "close to the bound; `paper_exp_sine_constrained` (peak 6 mm from the bound, "
-                "h_stable >= 0.26 ms) and the unconstrained baselines run at a fixed 0.1 ms "
-                "Gauss-Seidel step.", ""]
+                "", "The paper scenarios therefore use `implicit` or `implicit2` where the "
+                "trajectory comes close to the bound; `paper_exp_sine_constrained` (peak 6 mm "
+                "from the bound, h_stable >= 0.26 ms) and the unconstrained baselines run at a "
+                "fixed 0.1 ms Gauss-Seidel step.", ""]
     if data["stability_study"]:
         out += [
             "## How close to the bound can a fixed-step loop go?",
