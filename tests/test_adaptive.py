@@ -124,3 +124,27 @@ def test_rollback_is_exact(fmus) -> None:
     finally:
         for system in systems:
             system.close()
+
+
+def test_implicit_iteration_ends_once_the_states_are_settled(fmus, monkeypatch) -> None:
+    """The secant iteration ends when what is left of it moves y, y_dot by at most a tenth
+    of the tolerance (ImplicitStep.KAPPA), not only at the residual test: far fewer
+    evaluations for the same steps and the same distance to the monolithic reference."""
+    from pmlm_model.cosim.adaptive import ImplicitStep
+    from pmlm_model.cosim.master import run_scenario
+    from pmlm_model.cosim.reference import attach_reference_dy, run_reference
+
+    sc = load_scenario(SCENARIOS / "paper_sim_step_constrained.toml").with_overrides(stop=0.3)
+    ref = run_reference(sc)
+    runs = {}
+    default = ImplicitStep.KAPPA
+    for kappa in (default, 0.0):  # 0: the residual test alone
+        monkeypatch.setattr(ImplicitStep, "KAPPA", kappa)
+        r = attach_reference_dy(run_scenario(sc, fmus, progress=False), ref)
+        assert r.error is None and r.passed
+        runs[kappa] = r
+    early, full = runs[default], runs[0.0]
+    assert early.extra["coupling_iterations"] < 0.8 * full.extra["coupling_iterations"]
+    assert abs(early.steps - full.steps) <= 0.05 * full.steps
+    assert early.extra["reference_max_abs_dy"] < 1e-4
+    assert early.extra["reference_max_abs_dy"] < 1.1 * full.extra["reference_max_abs_dy"]
