@@ -193,8 +193,17 @@ def _comparison(c: dict[str, Any]) -> list[str]:
     out += ["", f"Cost: {c['samples']} x 2 runs in {c['wall_time_s']:.0f} s wall with "
             f"{c['workers']} workers; mean wall per sample (as the workers saw it) "
             + ", ".join(f"{s['scenario']} {_g(s['sample_wall_s_mean'])} s "
-                        f"({_g(s['steps_mean'], 4)} steps)" for s in (a, b)) + ".", ""]
+                        f"({_g(s['steps_mean'], 4)} steps)" for s in (a, b)) + "."
+            + _integrator_text(c.get("plant_integrator")), ""]
     return out
+
+
+def _integrator_text(pi: dict[str, Any] | None) -> str:
+    """How the plant integrated in the campaign's runs (older pages: not recorded)."""
+    if not pi:
+        return ""
+    return (f" The plant integrated with {pi['integrator']} (tolerance {_g(pi['tolerance'])}, "
+            f"sub-steps of at most h_int = {_g(pi['h_int'])} s).")
 
 
 def _summary_sentences(data: dict[str, Any]) -> list[str]:
