@@ -54,7 +54,9 @@ class PMLMPlant(Fmi2Slave):
     """Permanent magnet linear motor, eq (1)-(6), with RODAS3 or RK4 sub-stepping."""
 
     INTERFACE = interface
-    GROUPED_OUTPUTS = False  # one by one: a master reads y, y_dot every step, the rest rarely
+    #: y and y_dot are known at once (``_fresh_outputs``), what a master reads every step;
+    #: the first read of any other output computes the rest with it (``_compute_all``)
+    GROUPED_OUTPUTS = True
 
     def _parameters(self) -> core.PlantParams:
         v = self._val
@@ -126,9 +128,9 @@ class PMLMPlant(Fmi2Slave):
         out[_I_Y], out[_I_Y_DOT] = self._state()
         return out
 
-    def _compute_one(self, i):
+    def _compute_all(self):
         y, y_dot = self._state()
-        return _BY_INDEX[i](self, y, y_dot)
+        return tuple(output(self, y, y_dot) for output in _BY_INDEX)
 
     def _extra_state(self):
         if not self._initialized:

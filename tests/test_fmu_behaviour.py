@@ -371,12 +371,15 @@ def test_outputs_are_computed_once_per_point(fmus, monkeypatch):
         for _ in range(3):
             s.gets(PLANT_OUT)
         assert calls == {"friction_force": 1, "ripple_force": 1, "acceleration": 1, "mass": 1}
-        s.set("v", 4.0)  # an input change: a new point for y_ddot
-        s.gets(PLANT_OUT)
-        assert calls["acceleration"] == 2
+        s.set("v", 4.0)  # an input change: a new point (computed together, once)
+        for _ in range(2):
+            s.gets(PLANT_OUT)
+        assert calls == {"friction_force": 2, "ripple_force": 2, "acceleration": 2, "mass": 2}
         s.step(1e-3)  # a step: a new point for all
+        s.gets(["y", "y_dot"])  # the state: nothing to compute
+        assert calls["acceleration"] == 2
         s.gets(PLANT_OUT)
-        assert calls == {"friction_force": 2, "ripple_force": 2, "acceleration": 3, "mass": 2}
+        assert calls == {"friction_force": 3, "ripple_force": 3, "acceleration": 3, "mass": 3}
         c.set("y", 0.05)
         for _ in range(3):
             c.gets(CTRL_OUT)
