@@ -75,6 +75,10 @@ _TYPES = {REAL: Real, INTEGER: Integer, BOOLEAN: Boolean, STRING: String}
 _CONVERT = {REAL: float, INTEGER: int, BOOLEAN: bool, STRING: str}
 _PLACEHOLDER = {REAL: 0.0, INTEGER: 0, BOOLEAN: False, STRING: ""}
 _STATE_KEYS = ("model", "build", "format", "t", "mode", "values", "bad", "init_error", "extra")
+#: The fields of a state tuple made by ``Fmi2Slave._get_fmu_state``, after the slave's class.
+_TUPLE_FIELDS = ("class", "model", "build", "format", "t", "mode", "values", "bad",
+                 "init_error", "extra", "derivatives", "_po", "_vals", "_out_error",
+                 "_out_retry")
 
 #: Modes of an instance (FMI 2.0 co-simulation state machine, as far as it matters here).
 INSTANTIATED, INITIALIZATION, STEP, TERMINATED = "instantiated", "initialization", "step", \
@@ -114,6 +118,20 @@ def _check_bounds(var: Var, value) -> None:
         raise core.ParameterError(var.name, value, f"a value >= {var.min!r} (its min)")
     if var.max is not None and value > var.max:
         raise core.ParameterError(var.name, value, f"a value <= {var.max!r} (its max)")
+
+
+def _state_dict(state: tuple, private: bool = False) -> dict:
+    """A state tuple of ``Fmi2Slave._get_fmu_state`` as the dict that is serialised (the
+    keys of ``_STATE_KEYS`` and "derivatives"); ``private``: with "_po" and "_out" (the
+    parameter object, and the outputs at that point) as well."""
+    f = dict(zip(_TUPLE_FIELDS, state))
+    out = {k: f[k] for k in _STATE_KEYS}
+    out["bad"] = f["bad"] or {}
+    out["derivatives"] = f["derivatives"] or {}
+    if private:
+        out["_po"] = f["_po"]
+        out["_out"] = (f["_vals"], f["_out_error"], f["_out_retry"])
+    return out
 
 
 class Fmi2Slave(_PythonFmuSlave):
@@ -741,30 +759,27 @@ class Fmi2Slave(_PythonFmuSlave):
 
     # -- FMU state --------------------------------------------------------------
     #
-    # Plain JSON-able values, plus (keys starting with "_", never serialised) the
-    # parameter object and the outputs at that point: restoring a state of this
-    # build from this process neither rebuilds the parameter object nor
-    # recomputes the outputs. A deserialised state is checked and rebuilt.
+    # A state made here is a tuple (``_get_fmu_state``; its fields are ``_TUPLE_FIELDS``):
+    # the slave's class (the model of this build in this process), the plain JSON-able
+    # values, and, never serialised, the parameter object and the outputs at that
+    # point, so restoring it neither rebuilds the parameter object nor recomputes the
+    # outputs, and copies only what the instance changes in place (the variables'
+    # values, the refused ones, the outputs, the input rates). Serialised, it is the
+    # dict of ``_STATE_KEYS`` (and "derivatives"); a deserialised state is checked and
+    # rebuilt.
 
     def _get_fmu_state(self):
-        return {
-            "model": self.modelName,
-            "build": BUILD_STAMP,
-            "format": STATE_FORMAT,
-            "t": self._t,
-            "mode": self._mode,
-            "values": dict(self._val),
-            "bad": dict(self._bad),
-            "init_error": self._init_error,
-            "extra": self._extra_state(),
-            "derivatives": dict(self._der),
-            "_po": self._po,
-            "_out": (None if self._vals is None else list(self._vals), self._out_error,
-                     self._out_retry),
-        }
+        vals = self._vals
+        bad, der = self._bad, self._der
+        return (self.__class__, self.modelName, BUILD_STAMP, STATE_FORMAT, self._t, self._mode,
+                {**self._val}, {**bad} if bad else None, self._init_error, self._extra_state(),
+                {**der} if der else None, self._po, None if vals is None else [*vals],
+                self._out_error, self._out_retry)
 
     def _state_problem(self, state) -> str | None:
         """Why ``state`` cannot be restored into this instance (None: it can)."""
+        if type(state) is tuple and len(state) == len(_TUPLE_FIELDS):
+            state = dict(zip(_TUPLE_FIELDS, state))
         if not isinstance(state, dict) or any(k not in state for k in _STATE_KEYS):
             return "it is not an FMU state of this FMU (keys missing)"
         if (state["model"], state["build"], state["format"]) != (
@@ -782,25 +797,26 @@ class Fmi2Slave(_PythonFmuSlave):
         return None
 
     def _set_fmu_state(self, state):
-        if (type(state) is dict and type(state.get("_out")) is tuple
-                and state["model"] == self.modelName and state["build"] == BUILD_STAMP):
-            # the rollback path: a state this build made in this process
-            self._t = state["t"]
-            self._val = dict(state["values"])
-            self._bad = dict(state["bad"])
-            self._init_error = state["init_error"]
-            self._set_mode(state["mode"])
+        if type(state) is tuple and state[0] is self.__class__:
+            # the rollback path: a state this model of this build made in this process
+            (_, _, _, _, self._t, mode, values, bad, init_error, extra, der, self._po, vals,
+             self._out_error, self._out_retry) = state
+            self._val = {**values}
+            self._bad = {**bad} if bad else {}
+            self._init_error = init_error
+            self._mode = mode  # what _set_mode does
+            self._initialized = (mode == STEP or mode == TERMINATED) and init_error is None
             self._last_error = None
-            self._po = state["_po"]
-            vals, self._out_error, self._out_retry = state["_out"]
-            self._vals = None if vals is None else list(vals)
-            self._der = dict(state["derivatives"])
-            self._restore(state["extra"])
+            self._vals = None if vals is None else [*vals]
+            self._der = {**der} if der else {}
+            self._restore(extra)
             return
         problem = self._state_problem(state)
         if problem is not None:
             self._refuse(f"fmi2SetFMUstate refused, the state is unchanged: {problem}")
             return
+        if type(state) is tuple:  # of this model and build, another copy of its class
+            state = _state_dict(state, private=True)
         saved = (self._t, self._mode, self._val, self._bad, self._init_error, self._po,
                  self._vals, self._out_error, self._out_retry, self._der)
         saved_extra = self._extra_state()
@@ -833,6 +849,8 @@ class Fmi2Slave(_PythonFmuSlave):
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
+        if type(state) is tuple:
+            state = _state_dict(state)
         return json.dumps({k: v for k, v in state.items() if not k.startswith("_")}).encode(
             "utf-8")
 
