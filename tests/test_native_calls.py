@@ -185,6 +185,11 @@ stock = {n: soak.with_wrapper(p, stock_bin, out) for n, p in fmus.items()}
 for n, p in stock.items():
     with zipfile.ZipFile(p) as zf:
         assert zf.read(f"binaries/linux64/{n}.so") == stock_bin.read_bytes()
+from fmpy import extract
+from pmlm_model.cosim.fmi import FmuLog, Slave
+log = FmuLog()
+print("reuse_states", *(Slave("p", "PMLMPlant", f["PMLMPlant"], extract(str(f["PMLMPlant"])),
+                              log).reuse_states for f in (fmus, stock)), flush=True)
 for name, stop in (("quickstart", 0.2), ("paper_exp_step_constrained", 0.1)):
     sc = load_scenario(Path(sys.argv[4]) / f"{name}.toml").with_overrides(stop=stop)
     a, b = run_scenario(sc, fmus, progress=False), run_scenario(sc, stock, progress=False)
@@ -199,13 +204,16 @@ os._exit(0)  # pythonfmu 0.7.0's binary may abort the process in its exit handle
 def test_the_fmus_give_the_same_numbers_with_pythonfmus_own_binary(fmus, tmp_path):
     """win64 FMUs run on pythonfmu's prebuilt wrapper, which calls the same slave methods
     (get_real, set_real, do_step, the FMU state) its own way: a fixed-step and an
-    implicit (rollback) run give the same series as with the native binary."""
+    implicit (rollback) run give the same series as with the native binary. The master
+    updates kept FMU states in place with the native binary only: pythonfmu 0.7.0's
+    fmi2GetFMUstate overwrites a state passed in, leaking it."""
     dest = next(iter(fmus.values())).parent
     p = subprocess.run([sys.executable, "-c", _SAME_NUMBERS, str(REPO / "benchmarks"),
                         str(dest), str(tmp_path), str(REPO / "scenarios")],
                        capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-2000:]
-    lines = [ln.split() for ln in p.stdout.splitlines()]
+    reuse, *lines = [ln.split() for ln in p.stdout.splitlines()]
+    assert reuse == ["reuse_states", "True", "False"], p.stdout
     assert [(ln[0], ln[1], ln[3]) for ln in lines] == [
         ("quickstart", "gauss-seidel", "same"),
         ("paper_exp_step_constrained", "implicit", "same")], p.stdout

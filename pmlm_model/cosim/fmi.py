@@ -28,6 +28,8 @@ from pathlib import Path
 from typing import Any
 
 from fmpy import calloc, free, read_model_description
+from fmpy import platform as fmpy_platform
+from fmpy import sharedLibraryExtension as shared_library_extension
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -37,6 +39,7 @@ from fmpy.fmi2 import (
 )
 from fmpy.fmi2 import printLogMessage as _fmpy_print
 
+from ..fmus.native import is_native_binary
 from .errors import FMUCallError, FmuFileError, RunError
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
@@ -226,6 +229,19 @@ class Slave:
         #: slave's Python code in the calling thread, so the per-step calls keep the GIL
         #: (``_hot``); any other FMU's calls release it, as fmpy's do
         self.python_binary = (self.md.generationTool or "").startswith("PythonFMU")
+        #: True when fmi2GetFMUstate may be given a state of this instance to update in
+        #: place (FMI 2.0 section 2.1.8): our own binary (pmlm_model/fmus/native) only.
+        #: pythonfmu 0.7.0's binary overwrites the pointer and leaks the old state, and
+        #: other FMUs are not relied on for it: their states are freed one by one.
+        self.reuse_states = is_native_binary(
+            Path(unzip_dir, "binaries", fmpy_platform,
+                 self.md.coSimulation.modelIdentifier + shared_library_extension))
+        #: every FMU state of this instance not freed yet (fmi2FreeFMUstate at close,
+        #: whatever happened to the run) and, with ``reuse_states``, those handed back by
+        #: ``free_state``: the next ``get_state`` updates one of them
+        self._held: dict[int, Any] = {}
+        self._spare: list[Any] = []
+        self._get_state = self._set_state = self._free_state = _not_instantiated
 
     def check(self, call: str, status: int, t: float) -> None:
         """Raise FMUCallError naming ``call`` and ``t`` for a status >= fmi2Discard."""
@@ -258,6 +274,9 @@ class Slave:
         self.set_real = partial(hot(f["fmi2SetReal"]), c)
         self.do_step = partial(hot(f["fmi2DoStep"]), c)
         self.get_real = partial(hot(f["fmi2GetReal"]), c)
+        self._get_state = partial(hot(f["fmi2GetFMUstate"]), c)
+        self._set_state = partial(hot(f["fmi2SetFMUstate"]), c)
+        self._free_state = partial(hot(f["fmi2FreeFMUstate"]), c)
         if self.can_interpolate:
             self.set_input_derivatives = partial(hot(f["fmi2SetRealInputDerivatives"]), c)
         if self.max_output_order:
@@ -288,18 +307,40 @@ class Slave:
         self.check("fmi2ExitInitializationMode", fn["fmi2ExitInitializationMode"](c), start)
 
     def get_state(self, t: float) -> Any:
-        """fmi2GetFMUstate; free it with free_state()."""
-        st = ctypes.c_void_p()
-        self.check("fmi2GetFMUstate", self._functions["fmi2GetFMUstate"](self._c,
-                                                                         ctypes.byref(st)), t)
+        """fmi2GetFMUstate; hand it back with free_state(). With ``reuse_states`` a state
+        handed back before is updated (FMI 2.0 section 2.1.8) instead of a new one made."""
+        spare = self._spare
+        st = spare.pop() if spare else ctypes.c_void_p()
+        status = self._get_state(ctypes.byref(st))
+        if st:
+            self._held[id(st)] = st
+        if status > 1:
+            if st:
+                self.free_state(st)
+            self.check("fmi2GetFMUstate", status, t)
         return st
 
     def set_state(self, state: Any, t: float) -> None:
         """fmi2SetFMUstate to a state of time ``t``."""
-        self.check("fmi2SetFMUstate", self._functions["fmi2SetFMUstate"](self._c, state), t)
+        if (status := self._set_state(state)) > 1:
+            self.check("fmi2SetFMUstate", status, t)
 
     def free_state(self, state: Any) -> None:
-        self._functions["fmi2FreeFMUstate"](self._c, ctypes.byref(state))
+        """fmi2FreeFMUstate, or (``reuse_states``) keep the state for the next get_state;
+        ``close`` frees what is kept."""
+        if self.reuse_states and self._c is not None and state:
+            self._spare.append(state)
+            return
+        self._held.pop(id(state), None)
+        if self._c is not None and state:
+            self._free_state(ctypes.byref(state))
+
+    def _free_states(self) -> None:
+        """fmi2FreeFMUstate of every state of this instance not freed yet."""
+        held, self._held, self._spare = self._held, {}, []
+        for st in held.values():
+            if st:
+                self._free_state(ctypes.byref(st))
 
     def close(self) -> None:
         """fmi2Terminate and fmi2FreeInstance (errors ignored); an instance that returned
@@ -310,6 +351,7 @@ class Slave:
             _LEAKED.append(self._fmu)
         else:
             try:
+                self._free_states()
                 self._functions["fmi2Terminate"](self._c)
                 self._fmu.freeInstance()
             except Exception:  # pragma: no cover - best effort on the way out
@@ -317,6 +359,8 @@ class Slave:
         self._c = None
         self.set_real = self.do_step = self.get_real = _not_instantiated
         self.set_input_derivatives = self.get_output_derivatives = _not_instantiated
+        self._get_state = self._set_state = self._free_state = _not_instantiated
+        self._held, self._spare = {}, []
 
 
 def _hot(fn: Any, keep_gil: bool) -> Any:

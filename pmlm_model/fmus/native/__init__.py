@@ -9,6 +9,11 @@ pythonfmu's DLL. ``wrapper_binaries3(pythonfmu3_version)`` does the same for the
 binary (the manifest's ``fmi3`` entry): x86_64-linux only, x86_64-windows keeps
 pythonfmu3's DLL.
 
+``is_native_binary(path)`` tells whether a file is one of the shipped FMI 2.0 binaries
+(its SHA-256 is one the manifest records): a master may then rely on what that
+binary does beyond what every FMU must (its fmi2GetFMUstate updates a state passed
+back in, FMI 2.0 section 2.1.8).
+
 ``python_hint()`` is the text of ``resources/pmlm_python.txt``: the interpreter that
 built the FMU and its shared libpython, which the binary tries (third, after an
 interpreter already in the process and PMLM_LIBPYTHON / PMLM_PYTHON) when the host
@@ -22,10 +27,11 @@ import json
 import os
 import sys
 import sysconfig
+from functools import lru_cache
 from pathlib import Path
 
-__all__ = ["HINT_FILE", "MANIFEST", "libpython", "python_hint", "wrapper_binaries",
-           "wrapper_binaries3"]
+__all__ = ["HINT_FILE", "MANIFEST", "is_native_binary", "libpython", "python_hint",
+           "wrapper_binaries", "wrapper_binaries3"]
 
 _HERE = Path(__file__).resolve().parent
 MANIFEST = _HERE / "wrapper.json"
@@ -62,6 +68,27 @@ def _present(info: dict) -> list[tuple[Path, str, str]]:
         if f.is_file() and hashlib.sha256(f.read_bytes()).hexdigest() == entry.get("sha256"):
             out.append((f, Path(rel).parent.as_posix(), f.suffix))
     return out
+
+
+def is_native_binary(path: Path | str) -> bool:
+    """True if ``path`` is byte for byte one of the FMI 2.0 binaries the manifest records
+    (of any pythonfmu version; False for pythonfmu's own binaries, other FMUs' and files
+    that cannot be read)."""
+    try:
+        digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return False
+    return digest in _native_digests()
+
+
+@lru_cache(maxsize=1)
+def _native_digests() -> frozenset[str]:
+    try:
+        info = json.loads(MANIFEST.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return frozenset()
+    return frozenset(e.get("sha256") for e in info.get("binaries", {}).values()
+                     if isinstance(e, dict) and e.get("sha256"))
 
 
 def libpython() -> Path | None:
