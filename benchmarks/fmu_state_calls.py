@@ -10,6 +10,10 @@ measured side by side on a shared machine):
 
 - ``rollback``: fmi2GetFMUstate + fmi2SetFMUstate + fmi2FreeFMUstate, what a
   variable-step or iterating master does per attempt;
+- ``reuse``: fmi2GetFMUstate into the state of the attempt before (updated in place,
+  FMI 2.0 section 2.1.8) + fmi2SetFMUstate, no free: what pmlm's master does per attempt
+  with the FMUs' own binary (``-`` for another binary: pythonfmu 0.7.0's leaks the old
+  state);
 - ``restore``: fmi2SetFMUstate of one saved state, then fmi2GetReal of every
   output (a rejected step re-reads the outputs);
 - ``step``: fmi2SetReal of every input (a new value each time), fmi2DoStep
@@ -23,10 +27,11 @@ import ctypes
 import time
 from pathlib import Path
 
-from fmpy import extract, read_model_description
+from fmpy import extract, platform, read_model_description, sharedLibraryExtension
 from fmpy.fmi2 import FMU2Slave
 
 NAMES = ("PMLMPlant", "RobustBoundedController", "Trajectory", "Disturbance")
+COLUMNS = ("rollback", "reuse", "restore", "step")
 H = 1e-4
 
 
@@ -57,6 +62,11 @@ class Bench:
         self.out_vr = (ctypes.c_uint * self.n_out)(*outs)
         self.out_buf = (ctypes.c_double * self.n_out)()
         self.t = 0.0
+        from pmlm_model.fmus.native import is_native_binary
+
+        self.native = is_native_binary(Path(d, "binaries", platform,
+                                            md.coSimulation.modelIdentifier
+                                            + sharedLibraryExtension))
 
     def rollback(self, n: int) -> None:
         st = ctypes.c_void_p()
@@ -64,6 +74,14 @@ class Bench:
             self.get_state(self.c, ctypes.byref(st))
             self.set_state(self.c, st)
             self.free_state(self.c, ctypes.byref(st))
+
+    def reuse(self, n: int) -> None:
+        st = ctypes.c_void_p()
+        ref = ctypes.byref(st)
+        for _ in range(n):
+            self.get_state(self.c, ref)
+            self.set_state(self.c, st)
+        self.free_state(self.c, ref)
 
     def restore(self, n: int) -> None:
         st = ctypes.c_void_p()
@@ -112,16 +130,19 @@ def main(argv=None) -> int:
     best: dict[tuple[str, str, str], float] = {}
     for _ in range(5):
         for key, b in benches.items():
-            for what in ("rollback", "restore", "step"):
+            for what in COLUMNS:
+                if what == "reuse" and not b.native:
+                    continue
                 us = _time(getattr(b, what), args.n)
                 k = (*key, what)
                 best[k] = min(best.get(k, us), us)
-    print(f"{'FMU':<25}{'folder':<18}{'rollback':>10}{'restore':>10}{'step':>10}"
-          "   (us of CPU per call, best of 5)")
+    print(f"{'FMU':<25}{'folder':<18}" + "".join(f"{w:>10}" for w in COLUMNS)
+          + "   (us of CPU per call, best of 5)")
     for n in NAMES:
         for f in folders:
-            row = [best[(f, n, w)] for w in ("rollback", "restore", "step")]
-            print(f"{n:<25}{f:<18}" + "".join(f"{x:>10.1f}" for x in row))
+            row = [best.get((f, n, w)) for w in COLUMNS]
+            print(f"{n:<25}{f:<18}" + "".join(f"{'-':>10}" if x is None else f"{x:>10.1f}"
+                                              for x in row))
     for b in benches.values():
         b.close()
     return 0

@@ -120,17 +120,13 @@ def _check_bounds(var: Var, value) -> None:
         raise core.ParameterError(var.name, value, f"a value <= {var.max!r} (its max)")
 
 
-def _state_dict(state: tuple, private: bool = False) -> dict:
+def _state_dict(state: tuple) -> dict:
     """A state tuple of ``Fmi2Slave._get_fmu_state`` as the dict that is serialised (the
-    keys of ``_STATE_KEYS`` and "derivatives"); ``private``: with "_po" and "_out" (the
-    parameter object, and the outputs at that point) as well."""
+    keys of ``_STATE_KEYS`` and "derivatives")."""
     f = dict(zip(_TUPLE_FIELDS, state))
     out = {k: f[k] for k in _STATE_KEYS}
     out["bad"] = f["bad"] or {}
     out["derivatives"] = f["derivatives"] or {}
-    if private:
-        out["_po"] = f["_po"]
-        out["_out"] = (f["_vals"], f["_out_error"], f["_out_retry"])
     return out
 
 
@@ -779,14 +775,15 @@ class Fmi2Slave(_PythonFmuSlave):
     def _state_problem(self, state) -> str | None:
         """Why ``state`` cannot be restored into this instance (None: it can)."""
         if type(state) is tuple and len(state) == len(_TUPLE_FIELDS):
-            state = dict(zip(_TUPLE_FIELDS, state))
+            # made in this process by another model, build or copy of the class
+            fields = dict(zip(_TUPLE_FIELDS, state))
+            return self._other_build(fields) or (
+                "it was made by another copy of this FMU's slave class")
         if not isinstance(state, dict) or any(k not in state for k in _STATE_KEYS):
             return "it is not an FMU state of this FMU (keys missing)"
-        if (state["model"], state["build"], state["format"]) != (
-                self.modelName, BUILD_STAMP, STATE_FORMAT):
-            return (f"it is an FMU state of {state['model']!r} build {state['build']!r} "
-                    f"(format {state['format']!r}), this is {self.modelName!r} build "
-                    f"{BUILD_STAMP!r} (format {STATE_FORMAT})")
+        other = self._other_build(state)
+        if other is not None:
+            return other
         if "_po" in state and isinstance(state.get("_out"), tuple):
             return None  # made by _get_fmu_state of this build in this process
         values = state["values"]
@@ -794,6 +791,15 @@ class Fmi2Slave(_PythonFmuSlave):
             return "its variables are not this FMU's"
         if state["mode"] not in (INSTANTIATED, INITIALIZATION, STEP, TERMINATED):
             return f"its mode {state['mode']!r} is unknown"
+        return None
+
+    def _other_build(self, state: dict) -> str | None:
+        """Why a state (by its model, build and format) is not this FMU's (None: it is)."""
+        if (state["model"], state["build"], state["format"]) != (
+                self.modelName, BUILD_STAMP, STATE_FORMAT):
+            return (f"it is an FMU state of {state['model']!r} build {state['build']!r} "
+                    f"(format {state['format']!r}), this is {self.modelName!r} build "
+                    f"{BUILD_STAMP!r} (format {STATE_FORMAT})")
         return None
 
     def _set_fmu_state(self, state):
@@ -815,8 +821,6 @@ class Fmi2Slave(_PythonFmuSlave):
         if problem is not None:
             self._refuse(f"fmi2SetFMUstate refused, the state is unchanged: {problem}")
             return
-        if type(state) is tuple:  # of this model and build, another copy of its class
-            state = _state_dict(state, private=True)
         saved = (self._t, self._mode, self._val, self._bad, self._init_error, self._po,
                  self._vals, self._out_error, self._out_retry, self._der)
         saved_extra = self._extra_state()

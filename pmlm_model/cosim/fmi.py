@@ -310,7 +310,13 @@ class Slave:
         """fmi2GetFMUstate; hand it back with free_state(). With ``reuse_states`` a state
         handed back before is updated (FMI 2.0 section 2.1.8) instead of a new one made."""
         spare = self._spare
-        st = spare.pop() if spare else ctypes.c_void_p()
+        if spare:  # a state of this instance (held already): updated, or as it was
+            st = spare.pop()
+            if (status := self._get_state(ctypes.byref(st))) > 1:
+                spare.append(st)
+                self.check("fmi2GetFMUstate", status, t)
+            return st
+        st = ctypes.c_void_p()
         status = self._get_state(ctypes.byref(st))
         if st:
             self._held[id(st)] = st
