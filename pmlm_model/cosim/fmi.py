@@ -193,6 +193,8 @@ class Slave:
     with the fmi2Component bound, no Python wrapper between): they return the
     FMI status, and ``check`` turns a status >= fmi2Discard into FMUCallError at
     the time the caller passes. Every other call checks its status itself.
+    ``bind`` fixes the buffers of the array calls as well (the plan's inputs, outputs and
+    input rates), converted once instead of at every call.
     """
 
     def __init__(self, name: str, type_name: str, fmu_path: Path, unzip_dir: str,
@@ -281,6 +283,41 @@ class Slave:
             self.set_input_derivatives = partial(hot(f["fmi2SetRealInputDerivatives"]), c)
         if self.max_output_order:
             self.get_output_derivatives = partial(hot(f["fmi2GetRealOutputDerivatives"]), c)
+
+    #: The calls ``bind`` may fix: they take fixed buffers (after the instance: value
+    #: references, their number, [orders,] values).
+    BINDABLE = ("fmi2SetReal", "fmi2GetReal", "fmi2SetRealInputDerivatives")
+
+    def bind(self, call: str, *args: Any) -> Callable[[], int]:
+        """``call`` of this instance with ``args`` (ctypes arrays of the FMI types, and
+        their length) fixed: a call of no arguments returning the FMI status, as the
+        bound step calls are, for a master's buffers. The arguments are checked against
+        the function's argtypes (TypeError) and converted once here; the call then
+        passes them as they are, without ctypes' per-call conversion (the bound step
+        calls convert theirs at every call)."""
+        if call not in self.BINDABLE:
+            raise ValueError(f"{call} cannot be bound to fixed buffers (only "
+                             f"{', '.join(self.BINDABLE)})")
+        if self._c is None:
+            raise RuntimeError(f"{call} of {self.name}: the instance is not instantiated")
+        fn = self._functions[call]
+        types = fn.argtypes[1:]
+        if len(args) != len(types):
+            raise TypeError(f"{call} takes {len(types)} arguments after the instance, "
+                            f"not {len(args)}")
+        fixed = []
+        for t, a in zip(types, args):
+            if isinstance(a, ctypes.Array):
+                t.from_param(a)  # the check ctypes makes at every call: TypeError
+                fixed.append(a)
+            elif isinstance(a, int) and a >= 0 and all(
+                    len(b) >= a for b in args if isinstance(b, ctypes.Array)):
+                fixed.append(t(a))  # the count, within every array
+            else:
+                raise TypeError(f"{call}: {a!r} is not a count within the buffers")
+        proto = (ctypes.PYFUNCTYPE if self.python_binary else ctypes.CFUNCTYPE)(fn.restype)
+        raw = proto(ctypes.cast(fn, ctypes.c_void_p).value)
+        return partial(raw, ctypes.c_void_p(self._c), *fixed)
 
     def set_value(self, name: str, value: Any, t: float) -> None:
         """Set one variable of any type (parameters, start values)."""

@@ -19,7 +19,6 @@ import ctypes
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import partial
 from typing import Any
 
 from .fmi import Slave
@@ -174,8 +173,8 @@ def compile_plan(sc: Scenario, system: System, variable_step: bool,
             n_step=n_step, out_index=out_index,
             column_index=[out_index[o] for o in s.outputs],
             set_inputs=_nothing, do_step=s.do_step,
-            read_step=partial(s.get_real, out_vr, n_step, out_buf) if n_step else _nothing,
-            read_all=partial(s.get_real, out_vr, n_out, out_buf),
+            read_step=s.bind("fmi2GetReal", out_vr, n_step, out_buf) if n_step else _nothing,
+            read_all=s.bind("fmi2GetReal", out_vr, n_out, out_buf),
         )
     for name, p in ports.items():
         conns = [c for c in sc.connections if c.dst == name]
@@ -185,11 +184,11 @@ def compile_plan(sc: Scenario, system: System, variable_step: bool,
         p.links = tuple((j, ports[c.src].out_buf, ports[c.src].out_index[c.src_var])
                         for j, c in enumerate(conns))
         if n_in:
-            p.set_inputs = partial(p.slave.set_real, p.in_vr, n_in, p.in_buf)
+            p.set_inputs = p.slave.bind("fmi2SetReal", p.in_vr, n_in, p.in_buf)
             if p.slave.can_interpolate:
                 p.rate_buf = (ctypes.c_double * n_in)()
-                p.set_rates = partial(p.slave.set_input_derivatives, p.in_vr, n_in,
-                                      (ctypes.c_int * n_in)(*[1] * n_in), p.rate_buf)
+                p.set_rates = p.slave.bind("fmi2SetRealInputDerivatives", p.in_vr, n_in,
+                                           (ctypes.c_int * n_in)(*[1] * n_in), p.rate_buf)
     ex = sc.experiment
     plan = Plan(
         experiment=ex,
