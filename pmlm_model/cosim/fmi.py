@@ -276,9 +276,12 @@ class Slave:
         self.set_real = partial(hot(f["fmi2SetReal"]), c)
         self.do_step = partial(hot(f["fmi2DoStep"]), c)
         self.get_real = partial(hot(f["fmi2GetReal"]), c)
-        self._get_state = partial(hot(f["fmi2GetFMUstate"]), c)
-        self._set_state = partial(hot(f["fmi2SetFMUstate"]), c)
-        self._free_state = partial(hot(f["fmi2FreeFMUstate"]), c)
+        # the FMU-state calls take the instance and a state (or a pointer to one), which
+        # the methods below pass as ctypes objects: no argtypes to convert them by
+        raw = partial(_raw, keep_gil=self.python_binary)
+        self._get_state = partial(raw(f["fmi2GetFMUstate"]), c)
+        self._set_state = partial(raw(f["fmi2SetFMUstate"]), c)
+        self._free_state = partial(raw(f["fmi2FreeFMUstate"]), c)
         if self.can_interpolate:
             self.set_input_derivatives = partial(hot(f["fmi2SetRealInputDerivatives"]), c)
         if self.max_output_order:
@@ -315,9 +318,7 @@ class Slave:
                 fixed.append(t(a))  # the count, within every array
             else:
                 raise TypeError(f"{call}: {a!r} is not a count within the buffers")
-        proto = (ctypes.PYFUNCTYPE if self.python_binary else ctypes.CFUNCTYPE)(fn.restype)
-        raw = proto(ctypes.cast(fn, ctypes.c_void_p).value)
-        return partial(raw, ctypes.c_void_p(self._c), *fixed)
+        return partial(_raw(fn, self.python_binary), ctypes.c_void_p(self._c), *fixed)
 
     def set_value(self, name: str, value: Any, t: float) -> None:
         """Set one variable of any type (parameters, start values)."""
@@ -423,6 +424,14 @@ def _hot(fn: Any, keep_gil: bool) -> Any:
     if not keep_gil:
         return fn
     proto = ctypes.PYFUNCTYPE(fn.restype, *fn.argtypes)
+    return proto(ctypes.cast(fn, ctypes.c_void_p).value)
+
+
+def _raw(fn: Any, keep_gil: bool) -> Any:
+    """The C function of ``fmpy``'s ``fn`` without argtypes (``keep_gil`` as for ``_hot``):
+    ctypes passes ctypes objects as they are and converts no argument; for callers that
+    pass nothing else."""
+    proto = (ctypes.PYFUNCTYPE if keep_gil else ctypes.CFUNCTYPE)(fn.restype)
     return proto(ctypes.cast(fn, ctypes.c_void_p).value)
 
 
