@@ -75,10 +75,19 @@ def is_native_binary(path: Path | str) -> bool:
     (of any pythonfmu version; False for pythonfmu's own binaries, other FMUs' and files
     that cannot be read)."""
     try:
-        digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+        st = os.stat(path)
     except OSError:
         return False
-    return digest in _native_digests()
+    return _sha256(str(path), st.st_size, st.st_mtime_ns, st.st_ino) in _native_digests()
+
+
+@lru_cache(maxsize=64)
+def _sha256(path: str, size: int, mtime_ns: int, inode: int) -> str | None:
+    """The SHA-256 of a file as it is (size, modification time, inode), once per process."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
 
 
 @lru_cache(maxsize=1)
