@@ -28,6 +28,8 @@ from pathlib import Path
 from typing import Any
 
 from fmpy import calloc, free
+from fmpy import platform as fmpy_platform
+from fmpy import sharedLibraryExtension as shared_library_extension
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -37,6 +39,7 @@ from fmpy.fmi2 import (
 )
 from fmpy.fmi2 import printLogMessage as _fmpy_print
 
+from ..fmus.native import is_native_binary
 from .errors import FMUCallError, FmuFileError, RunError
 from .unpacked import model_description
 
@@ -191,6 +194,8 @@ class Slave:
     with the fmi2Component bound, no Python wrapper between): they return the
     FMI status, and ``check`` turns a status >= fmi2Discard into FMUCallError at
     the time the caller passes. Every other call checks its status itself.
+    ``bind`` fixes the buffers of the array calls as well (the plan's inputs, outputs and
+    input rates), converted once instead of at every call.
     """
 
     def __init__(self, name: str, type_name: str, fmu_path: Path, unzip_dir: str,
@@ -227,6 +232,19 @@ class Slave:
         #: slave's Python code in the calling thread, so the per-step calls keep the GIL
         #: (``_hot``); any other FMU's calls release it, as fmpy's do
         self.python_binary = (self.md.generationTool or "").startswith("PythonFMU")
+        #: True when fmi2GetFMUstate may be given a state of this instance to update in
+        #: place (FMI 2.0 section 2.1.8): our own binary (pmlm_model/fmus/native) only.
+        #: pythonfmu 0.7.0's binary overwrites the pointer and leaks the old state, and
+        #: other FMUs are not relied on for it: their states are freed one by one.
+        self.reuse_states = is_native_binary(
+            Path(unzip_dir, "binaries", fmpy_platform,
+                 self.md.coSimulation.modelIdentifier + shared_library_extension))
+        #: every FMU state of this instance not freed yet (fmi2FreeFMUstate at close,
+        #: whatever happened to the run) and, with ``reuse_states``, those handed back by
+        #: ``free_state``: the next ``get_state`` updates one of them
+        self._held: dict[int, Any] = {}
+        self._spare: list[Any] = []
+        self._get_state = self._set_state = self._free_state = _not_instantiated
 
     def check(self, call: str, status: int, t: float) -> None:
         """Raise FMUCallError naming ``call`` and ``t`` for a status >= fmi2Discard."""
@@ -259,10 +277,49 @@ class Slave:
         self.set_real = partial(hot(f["fmi2SetReal"]), c)
         self.do_step = partial(hot(f["fmi2DoStep"]), c)
         self.get_real = partial(hot(f["fmi2GetReal"]), c)
+        # the FMU-state calls take the instance and a state (or a pointer to one), which
+        # the methods below pass as ctypes objects: no argtypes to convert them by
+        raw = partial(_raw, keep_gil=self.python_binary)
+        self._get_state = partial(raw(f["fmi2GetFMUstate"]), c)
+        self._set_state = partial(raw(f["fmi2SetFMUstate"]), c)
+        self._free_state = partial(raw(f["fmi2FreeFMUstate"]), c)
         if self.can_interpolate:
             self.set_input_derivatives = partial(hot(f["fmi2SetRealInputDerivatives"]), c)
         if self.max_output_order:
             self.get_output_derivatives = partial(hot(f["fmi2GetRealOutputDerivatives"]), c)
+
+    #: The calls ``bind`` may fix: they take fixed buffers (after the instance: value
+    #: references, their number, [orders,] values).
+    BINDABLE = ("fmi2SetReal", "fmi2GetReal", "fmi2SetRealInputDerivatives")
+
+    def bind(self, call: str, *args: Any) -> Callable[[], int]:
+        """``call`` of this instance with ``args`` (ctypes arrays of the FMI types, and
+        their length) fixed: a call of no arguments returning the FMI status, as the
+        bound step calls are, for a master's buffers. The arguments are checked against
+        the function's argtypes (TypeError) and converted once here; the call then
+        passes them as they are, without ctypes' per-call conversion (the bound step
+        calls convert theirs at every call)."""
+        if call not in self.BINDABLE:
+            raise ValueError(f"{call} cannot be bound to fixed buffers (only "
+                             f"{', '.join(self.BINDABLE)})")
+        if self._c is None:
+            raise RuntimeError(f"{call} of {self.name}: the instance is not instantiated")
+        fn = self._functions[call]
+        types = fn.argtypes[1:]
+        if len(args) != len(types):
+            raise TypeError(f"{call} takes {len(types)} arguments after the instance, "
+                            f"not {len(args)}")
+        fixed = []
+        for t, a in zip(types, args):
+            if isinstance(a, ctypes.Array):
+                t.from_param(a)  # the check ctypes makes at every call: TypeError
+                fixed.append(a)
+            elif isinstance(a, int) and a >= 0 and all(
+                    len(b) >= a for b in args if isinstance(b, ctypes.Array)):
+                fixed.append(t(a))  # the count, within every array
+            else:
+                raise TypeError(f"{call}: {a!r} is not a count within the buffers")
+        return partial(_raw(fn, self.python_binary), ctypes.c_void_p(self._c), *fixed)
 
     def set_value(self, name: str, value: Any, t: float) -> None:
         """Set one variable of any type (parameters, start values)."""
@@ -289,18 +346,46 @@ class Slave:
         self.check("fmi2ExitInitializationMode", fn["fmi2ExitInitializationMode"](c), start)
 
     def get_state(self, t: float) -> Any:
-        """fmi2GetFMUstate; free it with free_state()."""
+        """fmi2GetFMUstate; hand it back with free_state(). With ``reuse_states`` a state
+        handed back before is updated (FMI 2.0 section 2.1.8) instead of a new one made."""
+        spare = self._spare
+        if spare:  # a state of this instance (held already): updated, or as it was
+            st = spare.pop()
+            if (status := self._get_state(ctypes.byref(st))) > 1:
+                spare.append(st)
+                self.check("fmi2GetFMUstate", status, t)
+            return st
         st = ctypes.c_void_p()
-        self.check("fmi2GetFMUstate", self._functions["fmi2GetFMUstate"](self._c,
-                                                                         ctypes.byref(st)), t)
+        status = self._get_state(ctypes.byref(st))
+        if st:
+            self._held[id(st)] = st
+        if status > 1:
+            if st:
+                self.free_state(st)
+            self.check("fmi2GetFMUstate", status, t)
         return st
 
     def set_state(self, state: Any, t: float) -> None:
         """fmi2SetFMUstate to a state of time ``t``."""
-        self.check("fmi2SetFMUstate", self._functions["fmi2SetFMUstate"](self._c, state), t)
+        if (status := self._set_state(state)) > 1:
+            self.check("fmi2SetFMUstate", status, t)
 
     def free_state(self, state: Any) -> None:
-        self._functions["fmi2FreeFMUstate"](self._c, ctypes.byref(state))
+        """fmi2FreeFMUstate, or (``reuse_states``) keep the state for the next get_state;
+        ``close`` frees what is kept."""
+        if self.reuse_states and self._c is not None and state:
+            self._spare.append(state)
+            return
+        self._held.pop(id(state), None)
+        if self._c is not None and state:
+            self._free_state(ctypes.byref(state))
+
+    def _free_states(self) -> None:
+        """fmi2FreeFMUstate of every state of this instance not freed yet."""
+        held, self._held, self._spare = self._held, {}, []
+        for st in held.values():
+            if st:
+                self._free_state(ctypes.byref(st))
 
     def close(self) -> None:
         """fmi2Terminate and fmi2FreeInstance (errors ignored); an instance that returned
@@ -311,6 +396,7 @@ class Slave:
             _LEAKED.append(self._fmu)
         else:
             try:
+                self._free_states()
                 self._functions["fmi2Terminate"](self._c)
                 self._fmu.freeInstance()
             except Exception:  # pragma: no cover - best effort on the way out
@@ -318,6 +404,8 @@ class Slave:
         self._c = None
         self.set_real = self.do_step = self.get_real = _not_instantiated
         self.set_input_derivatives = self.get_output_derivatives = _not_instantiated
+        self._get_state = self._set_state = self._free_state = _not_instantiated
+        self._held, self._spare = {}, []
 
 
 def _hot(fn: Any, keep_gil: bool) -> Any:
@@ -337,6 +425,14 @@ def _hot(fn: Any, keep_gil: bool) -> Any:
     if not keep_gil:
         return fn
     proto = ctypes.PYFUNCTYPE(fn.restype, *fn.argtypes)
+    return proto(ctypes.cast(fn, ctypes.c_void_p).value)
+
+
+def _raw(fn: Any, keep_gil: bool) -> Any:
+    """The C function of ``fmpy``'s ``fn`` without argtypes (``keep_gil`` as for ``_hot``):
+    ctypes passes ctypes objects as they are and converts no argument; for callers that
+    pass nothing else."""
+    proto = (ctypes.PYFUNCTYPE if keep_gil else ctypes.CFUNCTYPE)(fn.restype)
     return proto(ctypes.cast(fn, ctypes.c_void_p).value)
 
 
