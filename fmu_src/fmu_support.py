@@ -140,16 +140,16 @@ class Fmi2Slave(_PythonFmuSlave):
     DESCRIPTION, DEFAULT_EXPERIMENT, VARIABLES) and implement ``_parameters()``
     (the core's validated parameter object, built from ``self._val``; read it
     through ``_params()``, which builds it once), ``_initialize()``,
-    ``_step(t, h)`` and either ``_compute_all()`` (every output at the current
-    time, state and inputs, in table order; ``GROUPED_OUTPUTS`` True) or
-    ``_compute_one(i)`` (output ``i`` alone; ``GROUPED_OUTPUTS`` False);
+    ``_step(t, h)`` and ``_compute_all()`` (every output at the current time,
+    state and inputs, in table order; ``_fresh_outputs()`` may give some at once);
     ``_extra_state()`` / ``_restore(extra)`` carry what is not a variable.
 
     Cost model: the parameter object is built once (parameters are fixed after
     initialisation) and an FMU state keeps a reference to it, so a rollback
     (get/set of a state) neither rebuilds nor re-validates it. Each output is
     computed at most once per point (a doStep, an input change or a state
-    restore makes a new point), when it is first read, and a state keeps the
+    restore makes a new point), together when the first of them is read (one core
+    call for all), and a state keeps the
     outputs computed so far. ``get_real`` / ``set_real`` answer a whole array at
     once (value reference -> output slot / input name), without a Python call per
     variable; the per-variable getters and setters serve the other types and the
@@ -159,8 +159,6 @@ class Fmi2Slave(_PythonFmuSlave):
     INTERFACE = None  #: the interface module of pmlm_model.interfaces
     #: False if the outputs depend on the inputs and parameters only (not on time or state)
     TIME_DEPENDENT_OUTPUTS = True
-    #: True: ``_compute_all`` gives every output at once (one core call); False: ``_compute_one``
-    GROUPED_OUTPUTS = True
     author = "pmlm_model"
     license = "MIT"
 
@@ -187,9 +185,6 @@ class Fmi2Slave(_PythonFmuSlave):
         self._vals: list | None = None
         self._out_error: str | None = None  # why an output at this point failed
         self._out_retry = False  # that failure may pass with a shorter step (fmi2Discard)
-        #: input name -> the outputs (indices) that depend on it directly (the table's depends)
-        self._affects = {v.name: tuple(j for j, o in enumerate(outs) if v.name in o.depends)
-                         for v in self.VARIABLES if v.causality == INPUT}
         self._last_error: str | None = None
         self._t = 0.0
         self._mode = INSTANTIATED
@@ -201,9 +196,9 @@ class Fmi2Slave(_PythonFmuSlave):
         self._names: dict[int, tuple[str, str]] = {}  # vr -> (name, type)
         # the array paths of get_real / set_real (one Python call per fmi2GetReal /
         # fmi2SetReal array, no per-variable call): value reference -> output slot in
-        # _vals; -> (name, the outputs it affects) of each Real input without min/max
+        # _vals; -> the name of each Real input without min/max
         self._real_slot: dict[int, int] = {}
-        self._real_input: dict[int, tuple[str, tuple[int, ...]]] = {}
+        self._real_input: dict[int, str] = {}
         i_out = 0
         for var in self.VARIABLES:
             cls = _TYPES[var.type]
@@ -255,7 +250,7 @@ class Fmi2Slave(_PythonFmuSlave):
                 self._real_slot[vr] = slot
             elif (var.causality == INPUT and var.type == REAL and var.min is None
                   and var.max is None):
-                self._real_input[vr] = (var.name, self._affects[var.name])
+                self._real_input[vr] = var.name
         assert i_out == n_out
         self._set_real = self._set[REAL]
         caps = getattr(iface, "CAPABILITIES", {})
@@ -273,23 +268,12 @@ class Fmi2Slave(_PythonFmuSlave):
     def _value_getter(self, name: str):
         return lambda: self._val[name]
 
-    def _input_changed(self, affects: tuple[int, ...]) -> None:
-        """A new input value: a new point for the outputs that depend on it."""
-        vals = self._vals
-        if vals is None:
-            return
-        if self.GROUPED_OUTPUTS or self._out_error is not None:
-            self._vals = None
-        else:
-            for j in affects:
-                vals[j] = None
 
     def _value_setter(self, var: Var):
         convert = _CONVERT[var.type]
         is_input = var.causality == INPUT
         kind = "input" if is_input else "parameter"
         bounded = var.min is not None or var.max is not None
-        affects = self._affects.get(var.name, ())
 
         def setter(value):
             if not is_input and self._mode in (STEP, TERMINATED):
@@ -309,10 +293,8 @@ class Fmi2Slave(_PythonFmuSlave):
                 return
             self._bad.pop(var.name, None)
             self._val[var.name] = value
-            if is_input:
-                self._input_changed(affects)
-            else:
-                self._vals = None
+            self._vals = None  # a new point
+            if not is_input:
                 self._invalidate()
 
         return setter
@@ -335,10 +317,11 @@ class Fmi2Slave(_PythonFmuSlave):
         return setter
 
     def _output(self, i: int):
-        """Output ``i`` at the current point, computed now (once per point).
+        """Output ``i`` at the current point, computed now with the others not yet
+        computed (once per point).
 
         A failure (an exception or a non-finite value) is logged once; the
-        output keeps its last finite value and doStep is refused at this point.
+        outputs keep their last finite values and doStep is refused at this point.
         """
         vals = self._vals
         if vals is None:
@@ -346,8 +329,7 @@ class Fmi2Slave(_PythonFmuSlave):
         if vals[i] is not None:
             return vals[i]
         try:
-            new = self._compute_all() if self.GROUPED_OUTPUTS else None
-            x = new[i] if new is not None else self._compute_one(i)
+            new = self._compute_all()
         except core.PMLMError as exc:
             self._out_retry = self._shorter_step_may_succeed(exc)
             return self._fail_output(vals, i, str(exc))
@@ -356,16 +338,6 @@ class Fmi2Slave(_PythonFmuSlave):
             return self._fail_output(
                 vals, i, f"computing output {self._out_names[i]} failed: {exc!r}")
         last = self._last
-        if new is None:  # one output
-            if self._out_real[i] and not math.isfinite(x):
-                self._out_retry = False
-                self._out_error = self._error(
-                    f"output {self._out_names[i]} = {x!r} is not a finite number")
-                x = last[i]
-            else:
-                last[i] = x
-            vals[i] = x
-            return x
         if (self._all_real and len(new) == self._n_out and vals.count(None) == self._n_out
                 and math.isfinite(sum(new))):
             # the common case: none computed yet, every value finite (a finite sum: no NaN,
@@ -397,7 +369,7 @@ class Fmi2Slave(_PythonFmuSlave):
         return vals
 
     def _fail_output(self, vals: list, i: int, msg: str):
-        for j in (range(self._n_out) if self.GROUPED_OUTPUTS else (i,)):
+        for j in range(self._n_out):
             if vals[j] is None:
                 vals[j] = self._last[j]
         self._out_error = self._error(msg)
@@ -474,14 +446,10 @@ class Fmi2Slave(_PythonFmuSlave):
             out = [vals[slot[vr]] for vr in vrs]
         except (KeyError, TypeError):  # an input, a parameter or not a Real
             return self._getter(REAL, vrs)
-        if None in out:  # not computed yet at this point (in order, as the getters do)
-            if self.GROUPED_OUTPUTS:  # the first computes (or, failing, fills) them all
-                self._output(slot[vrs[out.index(None)]])
-                vals = self._vals
-                return [vals[slot[vr]] for vr in vrs]
-            for k, x in enumerate(out):
-                if x is None:
-                    out[k] = self._output_now(slot[vrs[k]])
+        if None in out:  # not computed yet at this point: the first computes (or fills) all
+            self._output(slot[vrs[out.index(None)]])
+            vals = self._vals
+            return [vals[slot[vr]] for vr in vrs]
         return out
 
     def get_integer(self, vrs):
@@ -507,7 +475,7 @@ class Fmi2Slave(_PythonFmuSlave):
                 else:
                     s(value)
                 continue
-            name, affects = entry  # the per-step path: what _value_setter's setter does
+            name = entry  # the per-step path: what _value_setter's setter does
             if type(value) is not float:
                 try:
                     value = float(value)
@@ -520,8 +488,7 @@ class Fmi2Slave(_PythonFmuSlave):
             if bad:
                 bad.pop(name, None)
             val[name] = value
-            if self._vals is not None:
-                self._input_changed(affects)
+            self._vals = None  # a new point
 
     def set_integer(self, vrs, values):
         self._setter(INTEGER, vrs, values)
@@ -656,10 +623,6 @@ class Fmi2Slave(_PythonFmuSlave):
 
     def _compute_all(self) -> tuple:
         """Every output at the current point, in table order (raise core.PMLMError)."""
-        raise NotImplementedError
-
-    def _compute_one(self, i: int):
-        """Output ``i`` at the current point (raise core.PMLMError)."""
         raise NotImplementedError
 
     def _extra_state(self) -> dict:

@@ -54,9 +54,6 @@ class PMLMPlant(Fmi2Slave):
     """Permanent magnet linear motor, eq (1)-(6), with RODAS3 or RK4 sub-stepping."""
 
     INTERFACE = interface
-    #: y and y_dot are known at once (``_fresh_outputs``), what a master reads every step;
-    #: the first read of any other output computes the rest with it (``_compute_all``)
-    GROUPED_OUTPUTS = True
 
     def _parameters(self) -> core.PlantParams:
         v = self._val
@@ -124,7 +121,9 @@ class PMLMPlant(Fmi2Slave):
         return tuple(rates[k] for k in _RATE_INDEX)
 
     def _fresh_outputs(self):
-        out = [None] * _N_OUT  # the state itself is known at once: what a master reads
+        # the state is known at once: what a master reads every step; the first read of
+        # another output computes the rest (_compute_all)
+        out = [None] * _N_OUT
         out[_I_Y], out[_I_Y_DOT] = self._state()
         return out
 
