@@ -92,3 +92,29 @@ def test_the_folder_goes_at_exit_and_orphans_are_swept(tmp_path: Path) -> None:
     assert not orphan.exists()
     assert foreign.is_dir() and (users / "notes.txt").read_text(encoding="utf-8") == "mine"
     assert not Path(out).exists()
+
+
+def test_threads_share_one_folder_and_a_forked_child_unpacks_its_own(tmp_path: Path) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    fmu = tmp_path / "T.fmu"
+    shutil.copyfile(ensure_fmus()["Trajectory"], fmu)
+    with ThreadPoolExecutor(4) as pool:
+        folders = set(pool.map(lambda _: unpacked.unpacked(fmu), range(8)))
+    assert len(folders) == 1
+    if not hasattr(os, "fork"):
+        return
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: its own folder (the parent removes its own at exit)
+        try:
+            os.write(w, unpacked.unpacked(fmu).encode())
+        except BaseException as exc:  # noqa: BLE001 - reported to the parent
+            os.write(w, f"error: {exc!r}".encode())
+        finally:
+            os._exit(0)
+    os.close(w)
+    child = os.read(r, 4096).decode()
+    os.waitpid(pid, 0)
+    assert child and not child.startswith("error") and child not in folders, child
+    shutil.rmtree(Path(child).parent, ignore_errors=True)  # the child died without exiting

@@ -21,6 +21,7 @@ import atexit
 import os
 import shutil
 import tempfile
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -30,9 +31,12 @@ from fmpy import extract, read_model_description
 _OWNER = "pmlm-owner"
 _PREFIX = "pmlm-fmus-"
 
-_dirs: dict[tuple, str] = {}
+#: file key -> (the process that unpacked it, the folder)
+_dirs: dict[tuple, tuple[int, str]] = {}
 _descriptions: dict[tuple, Any] = {}
 _root: str | None = None
+#: Runs in threads of one process (a Dask worker's) unpack one at a time.
+_lock = threading.Lock()
 
 
 def _key(path: Path) -> tuple:
@@ -44,12 +48,13 @@ def unpacked(path: str | Path) -> str:
     """The folder that holds the files of the FMU ``path``, unpacked once per process."""
     path = Path(path)
     key = _key(path)
-    d = _dirs.get(key)
-    if d is not None and os.path.isfile(os.path.join(d, "modelDescription.xml")):
+    with _lock:
+        pid, d = _dirs.get(key, (None, ""))
+        if pid == os.getpid() and os.path.isfile(os.path.join(d, "modelDescription.xml")):
+            return d  # (a forked child unpacks its own: the parent removes its folder)
+        d = str(extract(str(path), tempfile.mkdtemp(prefix=path.stem + "-", dir=_folder())))
+        _dirs[key] = (os.getpid(), d)
         return d
-    d = extract(str(path), tempfile.mkdtemp(prefix=path.stem + "-", dir=_folder()))
-    _dirs[key] = d
-    return d
 
 
 def model_description(path: str | Path) -> Any:
@@ -57,10 +62,11 @@ def model_description(path: str | Path) -> Any:
     (treat it as read-only: every run of that file shares it)."""
     path = Path(path)
     key = _key(path)
-    md = _descriptions.get(key)
-    if md is None:
-        md = _descriptions[key] = read_model_description(str(path))
-    return md
+    with _lock:
+        md = _descriptions.get(key)
+        if md is None:
+            md = _descriptions[key] = read_model_description(str(path))
+        return md
 
 
 def _folder() -> str:
