@@ -89,7 +89,8 @@ def test_the_folder_goes_at_exit_and_orphans_are_swept(tmp_path: Path) -> None:
     (users / "notes.txt").write_text("mine", encoding="utf-8")
     out = subprocess.run([sys.executable, "-c", code, "exit"], env=env, check=True,
                          capture_output=True, text=True).stdout.strip()
-    assert not orphan.exists()
+    if unpacked._me()[1]:  # (where no PID namespace can be read, nothing is swept)
+        assert not orphan.exists()
     assert foreign.is_dir() and (users / "notes.txt").read_text(encoding="utf-8") == "mine"
     assert not Path(out).exists()
 
