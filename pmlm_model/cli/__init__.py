@@ -109,6 +109,12 @@ def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
     except Exception as exc:  # noqa: BLE001 - the last line of defence
         if args.debug:
             raise
+        from ..cosim.unpacked import UnpackError
+        from ..fmus.builder import BuildError
+
+        if isinstance(exc, (BuildError, UnpackError)):  # said clearly where they arise
+            error(exc)
+            return EXIT_FAIL
         error(f"unexpected {type(exc).__name__}: {exc} (pmlm --debug ... shows the traceback)")
         return EXIT_FAIL
     finally:

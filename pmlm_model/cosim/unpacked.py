@@ -27,6 +27,12 @@ from typing import Any
 
 from fmpy import extract, read_model_description
 
+
+class UnpackError(OSError):
+    """An FMU file could not be unpacked (a full, read-only or removed temporary folder):
+    the message names the file, the folder and what to do."""
+
+
 #: The mark of a folder of unpacked FMUs: its owner's process id and PID namespace.
 _OWNER = "pmlm-owner"
 _PREFIX = "pmlm-fmus-"
@@ -52,7 +58,17 @@ def unpacked(path: str | Path) -> str:
         pid, d = _dirs.get(key, (None, ""))
         if pid == os.getpid() and os.path.isfile(os.path.join(d, "modelDescription.xml")):
             return d  # (a forked child unpacks its own: the parent removes its folder)
-        d = str(extract(str(path), tempfile.mkdtemp(prefix=path.stem + "-", dir=_folder())))
+        d = ""
+        try:
+            d = tempfile.mkdtemp(prefix=path.stem + "-", dir=_folder())
+            d = str(extract(str(path), d))
+        except OSError as exc:
+            if d:
+                shutil.rmtree(d, ignore_errors=True)  # no half-unpacked folder kept
+            where = d or tempfile.gettempdir()
+            raise UnpackError(exc.errno, f"cannot unpack {path} into {where}: "
+                              f"{exc.strerror or exc} (free space there, or set TMPDIR "
+                              "to a writable folder with room)") from exc
         _dirs[key] = (os.getpid(), d)
         return d
 
@@ -77,9 +93,9 @@ def _folder() -> str:
         return _root
     _remove_orphans()
     _root = tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-")
+    atexit.register(_remove, _root, os.getpid())  # (also if the owner file cannot be written)
     Path(_root, _OWNER).write_text(" ".join(map(str, _me())), encoding="utf-8")
     _dirs.clear()
-    atexit.register(_remove, _root, os.getpid())
     return _root
 
 

@@ -309,10 +309,15 @@ def _slave_xml(files: dict[str, bytes], module: str, name: str, stamp: str):
     prefixes = (f"_pmlm_core_{stamp}", f"_pmlm_interfaces_{stamp}", f"_pythonfmu_{stamp}",
                 f"_pmlm_fmu_{stamp}", module)
     with tempfile.TemporaryDirectory(prefix="pmlm_fmu_") as tmp:
-        for rel, data in files.items():
-            p = Path(tmp, rel)
-            p.parent.mkdir(parents=True, exist_ok=True)
-            p.write_bytes(data)
+        try:
+            for rel, data in files.items():
+                p = Path(tmp, rel)
+                p.parent.mkdir(parents=True, exist_ok=True)
+                p.write_bytes(data)
+        except OSError as exc:
+            raise BuildError(f"cannot write the build's temporary files in {tmp}: "
+                             f"{exc.strerror or exc} (free space there, or set TMPDIR to "
+                             "a writable folder with room)") from exc
         before = set(sys.modules)
         sys.path.insert(0, tmp)
         try:
@@ -466,11 +471,17 @@ def _build_one(name: str, digest: str, dest: Path, needs_execution_tool: bool = 
     path = dest / f"{name}.fmu"
     tmp = dest / f".{name}.fmu.{os.getpid()}.tmp"
     tmp.unlink(missing_ok=True)  # a leftover of a killed build (a symlink: only the link)
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
-                 | getattr(os, "O_BINARY", 0), 0o644)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL
+                     | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_BINARY", 0), 0o644)
+    except OSError as exc:
+        raise _write_error(path, exc) from exc
+    try:
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+        except OSError as exc:
+            raise _write_error(path, exc) from exc
         problems = validate_fmu(str(tmp))
         if problems:
             raise BuildError(f"{name}.fmu fails fmpy validation:\n  " + "\n  ".join(problems))
@@ -479,6 +490,12 @@ def _build_one(name: str, digest: str, dest: Path, needs_execution_tool: bool = 
         if tmp.exists():
             tmp.unlink()
     return path
+
+
+def _write_error(path: Path, exc: OSError) -> BuildError:
+    """A BuildError that names the FMU file that could not be written and why."""
+    return BuildError(f"cannot write {path}: {exc.strerror or exc} (free space there, or "
+                      "build elsewhere: PMLM_CACHE_DIR or --fmu-dir)")
 
 
 def _check_names(names: Iterable[str] | None) -> list[str]:
@@ -559,7 +576,11 @@ def ensure_fmus(dest: str | Path | None = None) -> dict[str, Path]:
                 print(f"pmlm: rebuilding {path}: {why}", file=sys.stderr)
             stale.append(n)
     if stale:
-        dest.mkdir(parents=True, exist_ok=True)
+        try:
+            dest.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise BuildError(f"cannot create the FMU folder {dest}: {exc.strerror or exc} "
+                             "(build elsewhere: PMLM_CACHE_DIR or --fmu-dir)") from exc
         for n in stale:
             _build_one(n, digest, dest)
     return out
