@@ -119,3 +119,20 @@ def test_threads_share_one_folder_and_a_forked_child_unpacks_its_own(tmp_path: P
     os.waitpid(pid, 0)
     assert child and not child.startswith("error") and child not in folders, child
     shutil.rmtree(Path(child).parent, ignore_errors=True)  # the child died without exiting
+
+
+def test_files_removed_from_the_folder_meanwhile_are_unpacked_anew() -> None:
+    """A cleaner of old temporary files (systemd-tmpfiles, tmpreaper) may remove some
+    files of a long-lived process's folder: the next run unpacks the FMU anew instead
+    of failing to load a binary that is gone."""
+    fmus = ensure_fmus()
+    sc = load_scenario(resolve_scenario("quickstart")).with_overrides(stop=0.01)
+    first = run_scenario(sc, fmus, progress=False)
+    assert first.completed, first.error
+    d = unpacked.unpacked(fmus["PMLMPlant"])
+    shutil.rmtree(Path(d) / "binaries")  # modelDescription.xml is still there
+    again = run_scenario(sc, fmus, progress=False)
+    assert again.completed, again.error
+    assert list(again.time) == list(first.time)
+    d2 = unpacked.unpacked(fmus["PMLMPlant"])
+    assert any((Path(d2) / "binaries").rglob("PMLMPlant.*"))

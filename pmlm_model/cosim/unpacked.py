@@ -37,8 +37,8 @@ class UnpackError(OSError):
 _OWNER = "pmlm-owner"
 _PREFIX = "pmlm-fmus-"
 
-#: file key -> (the process that unpacked it, the folder)
-_dirs: dict[tuple, tuple[int, str]] = {}
+#: file key -> (the process that unpacked it, the folder, the files unpacked there)
+_dirs: dict[tuple, tuple[int, str, tuple[str, ...]]] = {}
 _descriptions: dict[tuple, Any] = {}
 _root: str | None = None
 #: Runs in threads of one process (a Dask worker's) unpack one at a time.
@@ -55,9 +55,12 @@ def unpacked(path: str | Path) -> str:
     path = Path(path)
     key = _key(path)
     with _lock:
-        pid, d = _dirs.get(key, (None, ""))
-        if pid == os.getpid() and os.path.isfile(os.path.join(d, "modelDescription.xml")):
-            return d  # (a forked child unpacks its own: the parent removes its folder)
+        pid, d, files = _dirs.get(key, (None, "", ()))
+        if pid == os.getpid():  # (a forked child unpacks its own: the parent removes its)
+            if files and all(os.path.isfile(f) for f in files):
+                return d
+            # files removed meanwhile (a cleaner of old temporary files): unpack anew
+            shutil.rmtree(d, ignore_errors=True)
         d = ""
         try:
             d = tempfile.mkdtemp(prefix=path.stem + "-", dir=_folder())
@@ -69,7 +72,8 @@ def unpacked(path: str | Path) -> str:
             raise UnpackError(exc.errno, f"cannot unpack {path} into {where}: "
                               f"{exc.strerror or exc} (free space there, or set TMPDIR "
                               "to a writable folder with room)") from exc
-        _dirs[key] = (os.getpid(), d)
+        files = tuple(os.path.join(r, n) for r, _, names in os.walk(d) for n in names)
+        _dirs[key] = (os.getpid(), d, files)
         return d
 
 
