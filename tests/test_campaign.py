@@ -112,7 +112,7 @@ def test_same_seed_same_results_whatever_the_workers(two_workers, tmp_path, fmu_
     assert draw_samples(scenario, spec, 3, 8) != draw_samples(scenario, spec, 3, 7)
 
 
-def test_failed_sample_is_recorded(tmp_path, fmu_dir) -> None:
+def test_failed_sample_is_recorded(tmp_path, fmu_dir, capsys) -> None:
     sc = _write(tmp_path, "failing", VARY.replace(
         '"plant.fs"', '"plant.m" = { uniform = [-1.0, 1.4] }\n"plant.fs"'))
     out = tmp_path / "out"
@@ -135,6 +135,12 @@ def test_failed_sample_is_recorded(tmp_path, fmu_dir) -> None:
     # a sample that stopped early is not a violation, but it is not shown inside either
     assert s["bound"]["violations"]["k"] == 0
     assert s["bound"]["not_shown_inside"]["k"] == len(bad)
+    # the summary says why, not only how many failed
+    first = min(bad, key=lambda r: int(r["sample"]))
+    said = [ln for ln in capsys.readouterr().out.splitlines() if "stopped with an error" in ln]
+    assert len(said) == 1, said
+    assert f"{len(bad)} sample" in said[0] and f"sample {first['sample']}: " in said[0]
+    assert first["error"] in said[0]
 
 
 def test_sweep_end_to_end(tmp_path, fmu_dir, capsys) -> None:

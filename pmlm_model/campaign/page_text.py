@@ -510,6 +510,8 @@ STATIC = """## How a campaign runs
   worker died. The campaign goes on. A sample that stopped early is not counted as a
   violation (its recorded margin may be positive), but it is not shown to stay inside
   either: campaign.json's `bound.not_shown_inside` counts both, with its own bound.
+  The summary printed at the end says how many samples stopped with an error and
+  gives the first one's (the column `error` of samples.csv has each).
 - **Progress**: a tqdm bar (one tick per finished sample), shown only on a terminal
   and not when `CI` is set.
 - **Checks**: the scenario's `y_bounds`. A campaign drops the `max_dy` check, which

@@ -121,6 +121,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     print(_campaign_line(sc.name, summ, done) + f"; {summ['wall_time_s']:.1f} s wall -> {out}")
     if done:
         print(_bound_line(summ))
+    _error_line(out)
     if summ["interrupted"]:
         print(f"  interrupted: {done} of {n} samples finished, their rows are in "
               f"{out / 'samples.csv'} and the statistics above are over those {done}; "
@@ -182,6 +183,23 @@ def _bound_line(summ: dict) -> str:
     return (f"  violation probability: {v['k']} of {v['n']} violated, one-sided 95 % "
             f"Clopper-Pearson upper bound {v['upper']:.4g}; not shown inside (violated or "
             f"stopped early): {s['k']}, upper bound {s['upper']:.4g}")
+
+
+def _error_line(out: Path) -> None:
+    """The first sample that stopped with an error, and how many did (a full TMPDIR, a
+    removed FMU: every sample fails the same way, and the summary alone would not say
+    why)."""
+    import csv
+
+    try:
+        with (out / "samples.csv").open(encoding="utf-8") as fh:
+            bad = [r for r in csv.DictReader(fh) if r.get("error")]
+    except OSError:
+        return
+    if bad:
+        print(f"  {len(bad)} sample{'s' if len(bad) > 1 else ''} stopped with an error "
+              f"(column error of {out / 'samples.csv'}), the first: sample "
+              f"{bad[0]['sample']}: {bad[0]['error']}")
 
 
 def _worst_line(out: Path, summ: dict, scenario: str) -> None:
