@@ -73,16 +73,18 @@ def test_external_force_acts_along_plus_y():
 
 
 FAST_MASS = PlantParams(dm_amp=0.5, dm_freq=50.0)  # so that d a / d t is not negligible
-
-
-@settings(max_examples=40, deadline=None)
-@given(
+#: Points (t, y, y_dot, v, F_ext) of the plant's operating range, rest included.
+POINTS = dict(
     t=st.floats(0.0, 100.0),
     y=st.floats(-0.1, 0.1),
     y_dot=st.one_of(st.floats(-2.0, 2.0), st.floats(-5e-4, 5e-4)),
     v=st.floats(-200.0, 200.0),
     F_ext=st.floats(-20.0, 20.0),
 )
+
+
+@settings(max_examples=40, deadline=None)
+@given(**POINTS)
 def test_partials_match_central_differences(t, y, y_dot, v, F_ext):
     """a_y (ripple), a_yd (friction incl. the tanh slope, back-EMF, viscous), a_t (m(t))."""
     p = FAST_MASS
@@ -182,13 +184,7 @@ def test_check_mass_finds_the_trough_inside_an_interval():
 
 
 @settings(max_examples=300, deadline=None)
-@given(
-    t=st.floats(0.0, 100.0),
-    y=st.floats(-0.1, 0.1),
-    y_dot=st.one_of(st.floats(-2.0, 2.0), st.floats(-5e-4, 5e-4)),
-    v=st.floats(-200.0, 200.0),
-    F_ext=st.floats(-20.0, 20.0),
-)
+@given(**POINTS)
 def test_acceleration_is_eq_1_of_the_force_functions_bit_for_bit(t, y, y_dot, v, F_ext):
     """``acceleration`` (the integrators' inner loop) writes friction_force, ripple_force
     and mass out: the same operations in the same order give the same bits, and so does
