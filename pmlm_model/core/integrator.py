@@ -59,6 +59,7 @@ from .plant import (
     acceleration_partials,
     check_mass,
     integrate,
+    ramp,
 )
 
 # Default tolerances of ``integrate_adaptive``: over 0.5 s of stick, slip and reversals
@@ -224,7 +225,7 @@ def _adaptive(
     steps = rejected = singular = jac = 0
     rejected_here = False
     near = 20.0 * p.v_eps  # beyond it the regularised sgn(yd) is flat (sech^2 < 2e-17)
-    inputs = None if v_dot == 0.0 and F_dot == 0.0 else Ramp(t, v, F_ext, v_dot, F_dot)
+    inputs = ramp(t, v, F_ext, v_dot, F_dot)
     vh, fh = v, F_ext  # the inputs at the end of the sub-step
     d = acceleration_partials(p, t, y, yd, v, F_ext)
     if inputs is not None:

@@ -52,9 +52,14 @@ class PlantState(NamedTuple):
     y_dot: float
 
 
+def _mass_at(p: PlantParams, t: float) -> float:
+    """m(t) = m + dm_amp*sin(dm_freq*t) (Sec. V-A), unchecked."""
+    return p.m + p.dm_amp * math.sin(p.dm_freq * t)
+
+
 def mass(p: PlantParams, t: float) -> float:
     """Actual mass m(t) = m + dm_amp*sin(dm_freq*t) (Sec. V-A); raises MassError if <= 0."""
-    m_t = p.m + p.dm_amp * math.sin(p.dm_freq * t)
+    m_t = _mass_at(p, t)
     if not m_t > 0.0:
         raise MassError(t, m_t)
     return m_t
@@ -68,12 +73,11 @@ def check_mass(p: PlantParams, t0: float, t1: float) -> None:
     """Raise MassError if m(t) = m + dm_amp sin(dm_freq t) (Sec. V-A) is not positive
     somewhere on [t0, t1]: at its lowest point there (an end, or a trough of the sine).
 
-    m(t) is ``mass``'s expression; the first of t0, t1, the trough with the least value
-    is the one reported (as ``min`` picks it)."""
-    m, a, w = p.m, p.dm_amp, p.dm_freq
-    sin = math.sin
-    t_low, m_low = t0, m + a * sin(w * t0)
-    m_t = m + a * sin(w * t1)
+    The first of t0, t1, the trough with the least value is the one reported (as
+    ``min`` picks it)."""
+    a, w = p.dm_amp, p.dm_freq
+    t_low, m_low = t0, _mass_at(p, t0)
+    m_t = _mass_at(p, t1)
     if m_t < m_low:
         t_low, m_low = t1, m_t
     if a != 0.0 and w > 0.0:
@@ -81,7 +85,7 @@ def check_mass(p: PlantParams, t0: float, t1: float) -> None:
         k = math.ceil((w * t0 - trough) / _TWO_PI)
         t_tr = (trough + _TWO_PI * k) / w
         if t_tr <= t1:
-            m_t = m + a * sin(w * t_tr)
+            m_t = _mass_at(p, t_tr)
             if m_t < m_low:
                 t_low, m_low = t_tr, m_t
     if not m_low > 0.0:
@@ -112,22 +116,10 @@ def acceleration(
     """Acceleration, eq (1)/(6).
 
     ydd = (kf v - kf ke yd - R (F_fric + F_ripple - F_ext)) / (R m(t)).
-
-    The integrators' inner loop: ``friction_force``, ``ripple_force`` and ``mass`` are
-    written out here, the same operations in the same order (tests check it bit for bit).
     """
-    sin = math.sin
-    r = y_dot / p.vs
-    fc = p.fc
-    fric = (fc + (p.fs - fc) * math.exp(-r * r)) * math.tanh(y_dot / p.v_eps) + p.fv * y_dot
-    wy = p.w * y
-    ripple = p.A1 * sin(wy) + p.A2 * sin(3.0 * wy) + p.A3 * sin(5.0 * wy)
-    d = fric + ripple - F_ext  # eq (2) plus F_ext
-    m_t = p.m + p.dm_amp * sin(p.dm_freq * t)
-    if not m_t > 0.0:
-        raise MassError(t, m_t)
+    d = friction_force(p, y_dot) + ripple_force(p, y) - F_ext  # eq (2) plus F_ext
     kf, R = p.kf, p.R
-    return (kf * v - kf * p.ke * y_dot - R * d) / (R * m_t)
+    return (kf * v - kf * p.ke * y_dot - R * d) / (R * mass(p, t))
 
 
 def acceleration_partials(
