@@ -779,8 +779,7 @@ class Fmi2Slave(_PythonFmuSlave):
             self._val = {**values}
             self._bad = {**bad} if bad else {}
             self._init_error = init_error
-            self._mode = mode  # what _set_mode does
-            self._initialized = (mode == STEP or mode == TERMINATED) and init_error is None
+            self._set_mode(mode)
             self._last_error = None
             self._vals = None if vals is None else [*vals]
             self._der = {**der} if der else {}

@@ -107,7 +107,7 @@ def control(
         xrd = vel_to_x(xr, y_ref_dot, lo, hi)
         xrdd = accel_to_x(xr, xrd, y_ref_dot, y_ref_ddot, lo, hi)
         q = 1.0 + x * x
-        g = (hi - lo) / (math.pi * q)  # L / (pi q), L = cp.L
+        g = cp.L / (math.pi * q)
     else:
         x, xd, xr, xrd, xrdd = y, y_dot, y_ref, y_ref_dot, y_ref_ddot
         q = g = 1.0
