@@ -1,8 +1,12 @@
-"""SSP export: schema-valid, loads in libcosim, and three masters agree (docs/interop.md)."""
+"""SSP export: schema-valid, each importer (libcosim, fmpy.ssp, ecos) reads what it is
+written for and runs it as our master does, or the export refuses (docs/interop.md)."""
 
 from __future__ import annotations
 
+import os
 import re
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -16,6 +20,26 @@ from pmlm_model.interop.ssp import build_ssp, export_ssp, validate_ssp
 REPO = Path(__file__).resolve().parent.parent
 
 QUICKSTART = REPO / "scenarios" / "quickstart.toml"
+
+
+def _pmlm(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    """The CLI as a user runs it (same FMU cache as the session)."""
+    return subprocess.run([sys.executable, "-m", "pmlm_model.cli", *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=600, env=os.environ.copy())
+
+
+def _need_ecos() -> None:
+    try:
+        import ecospy  # noqa: F401
+    except (ImportError, OSError) as exc:  # OSError: its library without libtbb.so.12
+        pytest.skip(f"ecospy cannot be loaded ({exc}): pip install ecospy, "
+                    "apt-get install libtbb12")
+
+
+def _kind_element(ssp: Path) -> str:
+    with zipfile.ZipFile(ssp) as zf:
+        text = zf.read("resources/trajectory.ssv").decode()
+    return re.search(r'<ssv:Parameter name="kind">\s*(<ssv:\w+ value="[^"]*" />)', text)[1]
 
 
 def test_export_is_valid_and_complete(fmus, tmp_path, capsys):
@@ -37,13 +61,95 @@ def test_export_is_valid_and_complete(fmus, tmp_path, capsys):
     got = {p.name: p.value for p in pset.parameters}
     want = {f"{i.name}.{k}": v for i in sc.fmus.values() for k, v in i.parameters.items()}
     assert set(got) == set(want) and not unsupported
+    want["trajectory.kind"] = "smooth_step"  # an Enumeration by its item's name (SSP 1.0)
     for k, v in want.items():
-        assert (float(got[k]) if not isinstance(v, bool) else got[k]) == v, k
+        assert (float(got[k]) if not isinstance(v, (bool, str)) else got[k]) == v, k
+    assert _kind_element(out) == '<ssv:Enumeration value="smooth_step" />'
     with zipfile.ZipFile(out) as zf:
         text = zf.read("SystemStructure.ssd").decode()
         assert {"resources/PMLMPlant.fmu", "resources/plant.ssv"} <= set(zf.namelist())
     assert re.search(r'<ssd:Connector name="y" kind="output">\s*<ssc:Real unit="m"', text)
     assert '<ssd:DefaultExperiment startTime="0.0" stopTime="1.0">' in text
+
+
+def test_export_for_an_importer_writes_what_it_reads_or_refuses(fmus, tmp_path):
+    """--for fmpy writes the Enumeration's value (ssv:Integer); --for libcosim / ecos
+    refuse a scenario that sets an Enumeration (exit 2, one line, nothing written) and
+    write one that keeps the FMU's start; --for fmpy refuses a String parameter."""
+    fmu_dir = ("--fmu-dir", str(fmus["PMLMPlant"].parent))
+    r = _pmlm("export-ssp", "quickstart", "--for", "fmpy", "-o", "q.ssp", *fmu_dir, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert _kind_element(tmp_path / "q.ssp") == '<ssv:Integer value="2" />'
+    assert validate_ssp(tmp_path / "q.ssp") == []
+    for tool, name in (("libcosim", "libcosim (libcosimpy 0.0.6)"),
+                       ("ecos", "ecos (ecospy 0.7.2)")):
+        r = _pmlm("export-ssp", "quickstart", "--for", tool, "-o", f"{tool}.ssp", *fmu_dir,
+                  cwd=tmp_path)
+        assert r.returncode == 2 and len(r.stderr.splitlines()) == 1, r.stderr
+        assert r.stderr.startswith(f"pmlm: error: {QUICKSTART}: --for {tool}: {name} cannot "
+                                   "set trajectory.kind = smooth_step (the FMU's start: sine)")
+        assert "Traceback" not in r.stderr and not (tmp_path / f"{tool}.ssp").exists()
+        r = _pmlm("export-ssp", "quickstart", "--for", tool, "--set", "trajectory.kind=sine",
+                  "-o", f"{tool}.ssp", *fmu_dir, cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+        assert _kind_element(tmp_path / f"{tool}.ssp") == '<ssv:Integer value="1" />'
+    r = _pmlm("export-ssp", "paper_exp_sine_constrained", "--for", "fmpy", *fmu_dir,
+              cwd=tmp_path)
+    assert r.returncode == 2 and "disturbance.start_times" in r.stderr, r.stderr
+    assert list(tmp_path.glob("paper_exp*")) == []
+
+
+_LIBCOSIM_RUN = """
+import sys
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+log_output_level(CosimLogLevel.ERROR)
+CosimExecution.from_ssp_file(sys.argv[1], step_size=100_000).step(10)
+print("ran")
+"""
+
+
+def test_what_each_importer_does_with_an_enumeration(fmus, tmp_path):
+    """The facts behind ssp.IMPORTERS, quickstart to 0.2 s: the SSP 1.0 export
+    (ssv:Enumeration) aborts libcosim, is refused by ecos and makes fmpy.ssp raise; the
+    ssv:Integer export runs in fmpy.ssp as our master does, and libcosim and ecos run the
+    sine (the FMU's start) on it instead of the smooth step."""
+    pytest.importorskip("libcosimpy")
+    _need_ecos()
+    from ecospy import EcosSimulation
+    from fmpy.ssp.simulation import simulate_ssp
+
+    sc = load_scenario(QUICKSTART).with_overrides(stop=0.2)
+    sine = sc.with_overrides(sets=["trajectory.kind=sine"])
+    std = export_ssp(sc, fmus, tmp_path / "std.ssp")
+    as_int = tmp_path / "int.ssp"
+    with zipfile.ZipFile(as_int, "w") as zf:  # every connector, kind as ssv:Integer
+        for n, b in build_ssp(sc, fmus, enum_as_integer=True).items():
+            zf.writestr(n, b)
+    assert _kind_element(as_int) == '<ssv:Integer value="2" />'
+
+    tmp = tmp_path / "tmp"  # the aborted libcosim leaves its unpacked copy there
+    tmp.mkdir()
+    r = subprocess.run([sys.executable, "-c", _LIBCOSIM_RUN, str(std)], capture_output=True,
+                       text=True, timeout=300, env={**os.environ, "TMPDIR": str(tmp)})
+    assert r.returncode != 0 and "ran" not in r.stdout and "Internal error" in r.stderr
+    with pytest.raises(Exception, match="Unknown XML node in ssv:Parameter"):
+        EcosSimulation(step_size=1e-4, ssp_path=str(std))
+    pset, _ = crossrun.fmpy_parameter_set(std)
+    with pytest.raises(ValueError, match="invalid literal for int"):
+        simulate_ssp(str(std), stop_time=1e-3, step_size=1e-4, parameter_set=pset)
+
+    ours, ours_sine = crossrun.run_ours(sc, fmus, "jacobi"), crossrun.run_ours(sine, fmus,
+                                                                              "jacobi")
+    fm = crossrun.run_fmpy_ssp(sc, export_ssp(sc, fmus, tmp_path / "f.ssp", importer="fmpy"))
+    assert crossrun.compare(ours, fm)[0] <= 1e-9
+    for name in ("libcosim", "ecos"):
+        # the adapters refuse quickstart; run the integer export as a user would, on the sine
+        got = crossrun.IMPORTER_RUNS[name](sine, as_int)
+        assert crossrun.compare(ours_sine, got)[0] <= 1e-9, name
+        assert crossrun.compare(ours, got)[0] > 1e-3, name
+        assert crossrun.IMPORTER_RUNS[name](sc, as_int).cannot
+        assert "export it with --for" in crossrun.IMPORTER_RUNS[name](sine, std).skipped
 
 
 def test_validation_reports_a_broken_archive(fmus, tmp_path):
@@ -72,53 +178,72 @@ def _table(text: str) -> dict[str, float]:
 @pytest.fixture(scope="module")
 def quickstart_interop(fmus, tmp_path_factory):
     pytest.importorskip("libcosimpy")
+    _need_ecos()
     import contextlib
     import io
 
     keep = tmp_path_factory.mktemp("interop")
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
+    buf, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(err):
         rc = main(["interop", "quickstart", "--keep", str(keep), "--quiet",
                    "--fmu-dir", str(fmus["PMLMPlant"].parent)])
-    return rc, buf.getvalue(), keep
+    return rc, buf.getvalue(), err.getvalue(), keep
 
 
-def test_quickstart_fmpy_agrees_with_our_jacobi_and_libcosim_says_why_it_cannot(
-        quickstart_interop):
+def test_quickstart_fmpy_agrees_and_libcosim_and_ecos_say_why_they_cannot(quickstart_interop):
     """Same coupling (Jacobi), same step: within 1e-9 m at each of the 10000 points.
-    libcosim ignores FMI 2.0 Enumeration variables, so it cannot set quickstart's
-    kind = smooth_step: the table says so instead of comparing a sine."""
-    rc, text, keep = quickstart_interop
-    assert rc == 0, text
+    libcosim and ecos cannot set an FMI 2.0 Enumeration, so not quickstart's
+    kind = smooth_step: the table says so instead of comparing a sine, and exit 1."""
+    rc, text, err, keep = quickstart_interop
+    assert rc == 1, text
     assert "10000 communication points" in text
     t = _table(text)
     assert t["ours (jacobi) vs fmpy.ssp"] <= 1e-9
-    assert ("libcosim               not run: libcosim ignores FMI 2.0 Enumeration variables, "
-            "so trajectory.kind = smooth_step would not be applied") in text
+    for tool in ("libcosim (libcosimpy 0.0.6)", "ecos (ecospy 0.7.2)"):
+        assert (f"not run: {tool} cannot set trajectory.kind = smooth_step "
+                "(the FMU's start: sine)") in text
+    assert "ours (jacobi) vs libcosim" in t and t["ours (jacobi) vs libcosim"] != 0.0
+    assert err.strip() == ("pmlm: error: quickstart: libcosim, ecos cannot run it as our "
+                           "master does (see 'not run' above)")
     # Gauss-Seidel (our default) lets the controller see y(t+h): a one-step coupling
     # difference of O(h * dy/dt), here ~2.7 um, and not a bug.
     assert 1e-7 < t["ours (jacobi) vs ours (gauss-seidel)"] < 1e-5
-    assert (keep / "quickstart.ssp").exists()
+    assert {p.name for p in keep.iterdir()} == {"quickstart.ssp", "quickstart-fmpy.ssp"}
 
 
-def test_libcosim_agrees_with_our_jacobi_where_it_can_set_every_parameter(fmus, capsys):
-    """quickstart with the trajectory's default kind (sine), which libcosim need not set."""
+def test_libcosim_and_ecos_agree_with_our_jacobi_where_they_can_set_every_parameter(
+        fmus, capsys):
+    """quickstart with the trajectory's default kind (sine), which they need not set."""
     pytest.importorskip("libcosimpy")
+    _need_ecos()
     rc = main(["interop", "quickstart", "--set", "trajectory.kind=sine", "--quiet",
+               "--importers", "libcosim,ecos", "--fmu-dir", str(fmus["PMLMPlant"].parent)])
+    text = capsys.readouterr().out
+    t = _table(text)
+    assert rc == 0, text
+    assert t["ours (jacobi) vs libcosim"] <= 1e-9 and t["ours (jacobi) vs ecos"] <= 1e-9, text
+    assert "fmpy.ssp" not in text
+
+
+def test_fmpy_ssp_starts_connectors_at_zero(fmus, capsys):
+    """fmpy.ssp starts every connector at 0: y_ref_dot(0) of the sine is not 0."""
+    rc = main(["interop", "quickstart", "--set", "trajectory.kind=sine", "--quiet",
+               "--stop", "0.05", "--importers", "fmpy",
                "--fmu-dir", str(fmus["PMLMPlant"].parent)])
     text = capsys.readouterr().out
-    assert _table(text)["ours (jacobi) vs libcosim"] <= 1e-9, text
-    # fmpy.ssp starts every connector at 0: y_ref_dot(0) of the sine is not 0
-    assert rc == 1 and _table(text)["ours (jacobi) vs fmpy.ssp"] > 1e-9
+    assert rc == 1 and _table(text)["ours (jacobi) vs fmpy.ssp"] > 1e-9, text
 
 
-def test_libcosim_loads_the_ssp_with_its_default_experiment(quickstart_interop):
+def test_libcosim_loads_the_ssp_with_its_default_experiment(fmus, tmp_path):
     """Without a step argument libcosim takes the OSP FixedStepAlgorithm annotation."""
+    pytest.importorskip("libcosimpy")
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
+    sine = load_scenario(QUICKSTART).with_overrides(sets=["trajectory.kind=sine"])
+    ssp = export_ssp(sine, fmus, tmp_path / "q.ssp", importer="libcosim")
     log_output_level(CosimLogLevel.ERROR)
-    ex = CosimExecution.from_ssp_file(str(quickstart_interop[2] / "quickstart.ssp"))
+    ex = CosimExecution.from_ssp_file(str(ssp))
     names = sorted(s.name.decode() for s in ex.slave_infos())
     assert names == ["controller", "plant", "trajectory"]
     assert ex.step(3)
@@ -152,10 +277,10 @@ def test_fmpy_ssp_limits_are_real(fmus, tmp_path):
     # zero initial connectors: with y0 = 0.05 the first step's v differs (0 vs v(0))
     sine = load_scenario(REPO / "scenarios" / "paper_sim_sine_constrained.toml").with_overrides(
         stop=0.01)
-    ssp = export_ssp(sine, fmus, tmp_path / "s.ssp")
+    ssp = export_ssp(sine, fmus, tmp_path / "s.ssp", importer="libcosim")
     ours = crossrun.run_ours(sine, fmus, "jacobi")
     lc = crossrun.run_libcosim(sine, ssp)
     fm = crossrun.run_fmpy_ssp(sine, export_ssp(sine, fmus, tmp_path / "s2.ssp",
-                                                unconnected_inputs=False))
+                                                importer="fmpy"))
     assert crossrun.compare(ours, lc)[0] <= 1e-9
     assert crossrun.compare(ours, fm)[0] > 1e-9

@@ -1,14 +1,18 @@
-"""One scenario, three independent masters, the same fixed step (``pmlm interop``).
+"""One scenario, our master and three SSP importers, the same fixed step (``pmlm interop``).
 
 - ours: ``pmlm_model.cosim.master`` in Jacobi mode (and Gauss-Seidel for reference),
   recording every communication point;
-- libcosim: ``CosimExecution.from_ssp_file`` on the exported .ssp, fixed step. Its
+- libcosim: ``CosimExecution.from_ssp_file`` on the export for it, fixed step. Its
   fixed-step algorithm is Jacobi: every slave steps from t to t+h on the inputs
   of time t, then all connections are transferred. Initial values are exchanged
   during initialisation, as in our master;
 - fmpy's SSP runner (``fmpy.ssp.simulation.simulate_ssp``): also Jacobi (all
-  components step, then all connections are applied), but see ``FMPY_SSP_LIMITS``.
+  components step, then all connections are applied), but see ``FMPY_SSP_LIMITS``;
+- ecos (``ecospy.EcosSimulation``) on the export for it: Jacobi, initial values
+  exchanged, as libcosim.
 
+Each importer gets the export ``pmlm export-ssp --for`` writes for it; where the scenario
+sets what it cannot (``ssp.cannot_run``) it is not run, and the table says why.
 Every series is on the grid t_k = start + k h, k = 1..n (the values after step k).
 """
 
@@ -16,6 +20,7 @@ from __future__ import annotations
 
 import math
 import tempfile
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -24,6 +29,10 @@ from typing import Any
 import numpy as np
 
 from ..cosim.scenario import Scenario
+from .ssp import ImporterError, cannot_run, enumerations_set, export_ssp, unreadable
+
+__all__ = ["enumerations_set", "interop", "run_ecos", "run_fmpy_ssp", "run_libcosim",
+           "run_ours"]
 
 #: What fmpy 0.3's ``simulate_ssp`` does not do, and what the adapter here does instead.
 FMPY_SSP_LIMITS = (
@@ -32,8 +41,9 @@ FMPY_SSP_LIMITS = (
     "and passes them qualified)",
     "wires an input connector that no connection drives to the source of the component's "
     "previous connected input (quickstart: controller.v -> plant.F_ext, which diverges); "
-    "the adapter runs it on an export without unconnected input connectors "
-    "(pmlm export-ssp --connected-inputs-only)",
+    "its export has no unconnected input connectors (pmlm export-ssp --for fmpy)",
+    "passes an ssv:Enumeration's item name to int() (ValueError): its export writes the "
+    "Enumeration's value as ssv:Integer (pmlm export-ssp --for fmpy)",
     "sets a Boolean parameter to value != 0.0, so the SSV literal \"false\" becomes true "
     "(the adapter passes Python booleans)",
     "cannot set String parameters ('Unsupported type: String'): scenarios with the "
@@ -55,6 +65,8 @@ class Series:
     y: np.ndarray | None = None
     wall_s: float = 0.0
     skipped: str = ""
+    #: the importer cannot run the scenario as our master does (not merely absent)
+    cannot: bool = False
 
 
 def _grid(sc: Scenario) -> np.ndarray:
@@ -86,22 +98,6 @@ def run_ours(sc: Scenario, fmu_paths: dict[str, Path], algorithm: str = "jacobi"
                   res.wall_time_s)
 
 
-def enumerations_set(sc: Scenario) -> list[str]:
-    """The Enumeration parameters (trajectory kind, pulse shape) that ``sc`` sets to another
-    value than the FMU's start, as "instance.name = item": libcosim ignores Enumeration
-    variables ("FMI 2.0 Enumeration variable type not supported"), so it cannot set them."""
-    from ..interfaces import enum_items, variables
-
-    out = []
-    for inst in sc.fmus.values():
-        for v in variables(inst.type):
-            items = enum_items(v)
-            value = inst.parameters.get(v.name, v.start)
-            if items and value != v.start:
-                out.append(f"{inst.name}.{v.name} = {items[int(value)]}")
-    return out
-
-
 def run_libcosim(sc: Scenario, ssp: Path) -> Series:
     """libcosim on the .ssp at the scenario's step (Jacobi)."""
     import time
@@ -113,10 +109,10 @@ def run_libcosim(sc: Scenario, ssp: Path) -> Series:
         from libcosimpy.CosimObserver import CosimObserver
     except ImportError:
         return Series("libcosim", skipped="libcosimpy is not installed (pip install libcosimpy)")
-    unset = enumerations_set(sc)
-    if unset:
-        return Series("libcosim", skipped="libcosim ignores FMI 2.0 Enumeration variables, so "
-                      f"{', '.join(unset)} would not be applied")
+    if why := cannot_run(sc, "libcosim"):
+        return Series("libcosim", skipped=why, cannot=True)
+    if why := unreadable(ssp, "libcosim"):
+        return Series("libcosim", skipped=why)
     log_output_level(CosimLogLevel.ERROR)
     ex = sc.experiment
     inst, var = sc.checks.signal.split(".", 1)
@@ -171,10 +167,11 @@ def run_fmpy_ssp(sc: Scenario, ssp: Path) -> Series:
 
     from fmpy.ssp.simulation import simulate_ssp
 
-    pset, unsupported = fmpy_parameter_set(ssp)
-    if unsupported:
-        return Series("fmpy.ssp", skipped="String parameters not supported by fmpy.ssp: "
-                      + ", ".join(unsupported))
+    if why := cannot_run(sc, "fmpy"):
+        return Series("fmpy.ssp", skipped=why, cannot=True)
+    if why := unreadable(ssp, "fmpy"):
+        return Series("fmpy.ssp", skipped=why)
+    pset, _ = fmpy_parameter_set(ssp)
     ex = sc.experiment
     wall = time.perf_counter()
     # stop half a step early: fmpy accumulates time, so `while time < stop` could take
@@ -184,6 +181,47 @@ def run_fmpy_ssp(sc: Scenario, ssp: Path) -> Series:
     wall = time.perf_counter() - wall
     y = np.asarray(rows[sc.checks.signal], dtype=float)
     return Series("fmpy.ssp", _grid(sc)[: y.size], y, wall)
+
+
+def run_ecos(sc: Scenario, ssp: Path) -> Series:
+    """ecos on the .ssp at the scenario's step (Jacobi), with the scenario's parameter set."""
+    import time
+
+    try:
+        from ecospy import EcosLib, EcosSimulation
+    except ImportError:
+        return Series("ecos", skipped="ecospy is not installed (pip install ecospy)")
+    except OSError as exc:  # its library needs libtbb.so.12
+        return Series("ecos", skipped=f"ecospy cannot load its library ({exc}); "
+                      "apt-get install libtbb12")
+    if why := cannot_run(sc, "ecos"):
+        return Series("ecos", skipped=why, cannot=True)
+    if why := unreadable(ssp, "ecos"):
+        return Series("ecos", skipped=why)
+    EcosLib.set_log_level("err")
+    ex = sc.experiment
+    inst, var = sc.checks.signal.split(".", 1)
+    t, y = [], []
+    # ecos reads an unpacked folder as it is; an .ssp it unpacks into the system's
+    # temporary folder and leaves there (ecospy 0.7.2)
+    with tempfile.TemporaryDirectory(prefix="pmlm-ecos-") as folder:
+        with zipfile.ZipFile(ssp) as zf:
+            zf.extractall(folder)
+        wall = time.perf_counter()
+        sim = EcosSimulation(step_size=ex.step, ssp_path=folder)
+        try:
+            # ecos applies the component-bound SSV sets only when init() names one
+            if not sim.init(ex.start, parameter_set=sc.name):
+                return Series("ecos", skipped=f"init failed: {EcosLib.get_last_error()}")
+            for _ in range(ex.n_steps):
+                sim.step(1)
+                t.append(sim.get_time())
+                y.append(sim.get_real(f"{inst}::{var}"))
+            sim.terminate()
+        finally:
+            sim.free()
+        wall = time.perf_counter() - wall
+    return Series("ecos", np.asarray(t), np.asarray(y), wall)
 
 
 def compare(a: Series, b: Series) -> tuple[float, int]:
@@ -200,14 +238,31 @@ def compare(a: Series, b: Series) -> tuple[float, int]:
 
 Pair = tuple[str, str, float, int]
 
+#: The SSP importers ``pmlm interop`` runs: name (a key of ssp.IMPORTERS) -> runner.
+IMPORTER_RUNS: dict[str, Callable[[Scenario, Path], Series]] = {
+    "libcosim": run_libcosim, "fmpy": run_fmpy_ssp, "ecos": run_ecos}
+_LABELS = {"libcosim": "libcosim", "fmpy": "fmpy.ssp", "ecos": "ecos"}
+
+
+def run_importer(sc: Scenario, fmu_paths: dict[str, Path], name: str, folder: Path) -> Series:
+    """``sc`` exported for the importer ``name`` (``<scenario>-<name>.ssp`` in ``folder``)
+    and run in it; not run, saying why, where the export refuses."""
+    try:
+        ssp = export_ssp(sc, fmu_paths, folder / f"{sc.name}-{name}.ssp", importer=name)
+    except ImporterError as exc:
+        return Series(_LABELS[name], skipped=str(exc).removeprefix(f"{sc.name}: "),
+                      cannot=True)
+    return IMPORTER_RUNS[name](sc, ssp)
+
 
 def interop(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
             work: str | Path | None = None,
-            tick: Callable[[str], None] | None = None) -> tuple[list[Series], list[Pair]]:
-    """Run every master on ``sc``; returns the series and (a, b, max|dy|, points) pairs.
-    ``tick``: called with the master's name after each of the four runs (a progress bar)."""
-    from .ssp import export_ssp
-
+            tick: Callable[[str], None] | None = None,
+            importers: tuple[str, ...] = tuple(IMPORTER_RUNS)) -> tuple[list[Series], list[Pair]]:
+    """Run our master and every importer on ``sc``; returns the series and (a, b,
+    max|dy|, points) pairs, ours (Jacobi) against each other. ``work``: keep the exports
+    there (also ``<scenario>.ssp``, the SSP 1.0 export). ``tick``: called with the
+    master's name after each run (a progress bar)."""
     if fmu_paths is None:
         from ..fmus.builder import ensure_fmus
 
@@ -215,25 +270,23 @@ def interop(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
     _check_fixed(sc)
     with tempfile.TemporaryDirectory(prefix="pmlm-interop-") as tmp:
         folder = Path(work or tmp)
-        ssp = export_ssp(sc, fmu_paths, folder / f"{sc.name}.ssp")
-        ssp_fmpy = export_ssp(sc, fmu_paths, folder / f"{sc.name}-connected-inputs.ssp",
-                              unconnected_inputs=False)
+        if work is not None:
+            export_ssp(sc, fmu_paths, folder / f"{sc.name}.ssp")
+        runs: list[tuple[str, Callable[[], Series]]] = [
+            ("ours, jacobi", lambda: run_ours(sc, fmu_paths, "jacobi"))]
+        runs += [(_LABELS[n], lambda n=n: run_importer(sc, fmu_paths, n, folder))
+                 for n in importers]
+        runs.append(("ours, gauss-seidel", lambda: run_ours(sc, fmu_paths, "gauss-seidel")))
         series = []
-        for label, run in (("ours, jacobi", lambda: run_ours(sc, fmu_paths, "jacobi")),
-                           ("libcosim", lambda: run_libcosim(sc, ssp)),
-                           ("fmpy.ssp", lambda: run_fmpy_ssp(sc, ssp_fmpy)),
-                           ("ours, gauss-seidel",
-                            lambda: run_ours(sc, fmu_paths, "gauss-seidel"))):
+        for label, run in runs:
             series.append(run())
             if tick is not None:
                 tick(label)
-    pairs = []
     ref = series[0]
+    pairs = []
     for other in series[1:]:
         d, n = compare(ref, other)
         pairs.append((ref.master, other.master, d, n))
-    d, n = compare(series[1], series[2])
-    pairs.append((series[1].master, series[2].master, d, n))
     return series, pairs
 
 

@@ -10,13 +10,17 @@ The archive holds
 - ``resources/<instance>.ssv``: the scenario's parameters of that instance as an SSV
   parameter set (named after the scenario), bound to the component by a
   ``ParameterBinding``. Component-level bindings with bare FMU variable names are
-  what libcosim reads (it ignores system-level bindings and ``prefix``).
+  what libcosim reads (it ignores system-level bindings and ``prefix``). An FMI 2.0
+  Enumeration (the trajectory's ``kind``, the pulse ``shape``) is an ``ssv:Enumeration``
+  with the item's name, as SSP 1.0 says, except for an importer in ``IMPORTERS`` that
+  cannot read that (``export_ssp(..., importer=...)``, ``pmlm export-ssp --for``).
 """
 
 from __future__ import annotations
 
 import io
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree as ET
@@ -39,6 +43,90 @@ _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 class SSPError(RuntimeError):
     """The exported archive failed schema validation (message lists the problems)."""
+
+
+@dataclass(frozen=True)
+class Importer:
+    """What one SSP importer reads of an export (each fact run by tests/test_interop_ssp.py)."""
+
+    tool: str  #: the importer and the version tested
+    enum_as_integer: bool  #: write an Enumeration as ssv:Integer (it cannot read ssv:Enumeration)
+    #: why it cannot set an FMI 2.0 Enumeration at all ("" if it can)
+    no_enumerations: str = ""
+    unconnected_inputs: bool = True  #: give inputs that no connection drives a connector
+    strings: bool = True  #: it sets String parameters
+
+
+#: ``pmlm export-ssp --for NAME``: "ssp" is SSP 1.0 as the standard writes it.
+IMPORTERS = {
+    "ssp": Importer("SSP 1.0", enum_as_integer=False),
+    "libcosim": Importer(
+        "libcosim (libcosimpy 0.0.6)", enum_as_integer=True,
+        no_enumerations="it ignores FMI 2.0 Enumeration variables ('Enumeration variable "
+        "type not supported') and aborts the process on an ssv:Enumeration"),
+    "ecos": Importer(
+        "ecos (ecospy 0.7.2)", enum_as_integer=True,
+        no_enumerations="it leaves FMI 2.0 Enumeration variables out of the model ('No "
+        "variable named ... of type int') and refuses an ssv:Enumeration ('Unknown XML "
+        "node in ssv:Parameter')"),
+    "fmpy": Importer("fmpy.ssp (fmpy 0.3.32)", enum_as_integer=True,
+                     unconnected_inputs=False, strings=False),
+}
+
+
+def enumerations_set(sc: Scenario) -> list[str]:
+    """The Enumeration parameters (trajectory kind, pulse shape) that ``sc`` sets to another
+    value than the FMU's start, as "instance.name = item (the FMU's start: item)"."""
+    from ..interfaces import enum_items, variables
+
+    out = []
+    for inst in sc.fmus.values():
+        for v in variables(inst.type):
+            items = enum_items(v)
+            value = inst.parameters.get(v.name, v.start)
+            if items and value != v.start:
+                out.append(f"{inst.name}.{v.name} = {items[int(value)]} "
+                           f"(the FMU's start: {items[int(v.start)]})")
+    return out
+
+
+def strings_set(sc: Scenario) -> list[str]:
+    """The String parameters ``sc`` sets, as "instance.name"."""
+    from ..interfaces import variables
+
+    return [f"{inst.name}.{v.name}" for inst in sc.fmus.values() for v in variables(inst.type)
+            if v.type == "String" and v.name in inst.parameters]
+
+
+def cannot_run(sc: Scenario, importer: str) -> str:
+    """Why ``importer`` (a key of IMPORTERS) cannot run ``sc`` as our master does; "" if it can."""
+    imp = IMPORTERS[importer]
+    if imp.no_enumerations and (enums := enumerations_set(sc)):
+        return (f"{imp.tool} cannot set {', '.join(enums)}: {imp.no_enumerations}; it would "
+                "run the FMU's start value instead")
+    if not imp.strings and (strings := strings_set(sc)):
+        return f"{imp.tool} cannot set String parameters ('Unsupported type: String'): " + \
+            ", ".join(strings)
+    return ""
+
+
+def unreadable(ssp: str | Path, importer: str) -> str:
+    """Why ``importer`` cannot read the archive ``ssp`` (its ssv:Enumeration parameters,
+    where the importer reads none: libcosim would abort the process); "" if it can."""
+    if not IMPORTERS[importer].enum_as_integer:
+        return ""
+    with zipfile.ZipFile(ssp) as zf:
+        found = [f"{n}: {el.get('name')}" for n in sorted(zf.namelist()) if n.endswith(".ssv")
+                 for el in ET.fromstring(zf.read(n)).iter(_q("ssv", "Parameter"))
+                 if el.find(_q("ssv", "Enumeration")) is not None]
+    if not found:
+        return ""
+    return (f"{Path(ssp).name} has ssv:Enumeration parameters ({', '.join(found)}), which "
+            f"{IMPORTERS[importer].tool} cannot read: export it with --for {importer}")
+
+
+class ImporterError(ValueError):
+    """The scenario sets what the target importer cannot (the message says what and why)."""
 
 
 def _q(prefix: str, tag: str) -> str:
@@ -93,16 +181,19 @@ def ssv_value(vtype: str, value: Any) -> str:
 
 
 def _ssv(set_name: str, params: dict[str, Any], md_vars: dict[str, Any],
-         unit_defs: dict[str, Any]) -> bytes:
+         unit_defs: dict[str, Any], enum_as_integer: bool) -> bytes:
     root = ET.Element(_q("ssv", "ParameterSet"), version="1.0", name=set_name)
     plist = ET.SubElement(root, _q("ssv", "Parameters"))
     used: set[str] = set()
     for pname, value in params.items():
         var = md_vars[pname]
         p = ET.SubElement(plist, _q("ssv", "Parameter"), name=pname)
-        # an Enumeration (kind, shape) goes as its integer value, which every importer reads
-        vtype = "Integer" if var.type == "Enumeration" else var.type
-        attrs = {"value": ssv_value(vtype, value)}
+        vtype = "Integer" if var.type == "Enumeration" and enum_as_integer else var.type
+        if vtype == "Enumeration":  # the item's name (SSP 1.0, ssv:Enumeration)
+            attrs = {"value": next(i.name for i in var.declaredType.items
+                                   if int(i.value) == int(value))}
+        else:
+            attrs = {"value": ssv_value(vtype, value)}
         if vtype == "Real" and (u := _unit_of(var)):
             attrs["unit"] = u
             used.add(u)
@@ -111,14 +202,16 @@ def _ssv(set_name: str, params: dict[str, Any], md_vars: dict[str, Any],
     return _xml_bytes(root)
 
 
-def build_ssp(sc: Scenario, fmu_paths: dict[str, Path],
-              unconnected_inputs: bool = True) -> dict[str, bytes]:
+def build_ssp(sc: Scenario, fmu_paths: dict[str, Path], unconnected_inputs: bool = True,
+              enum_as_integer: bool = False) -> dict[str, bytes]:
     """The archive's members (name -> bytes) for a scenario and its built FMUs.
 
     ``unconnected_inputs=False`` leaves out the connectors of inputs that no
     connection drives (they keep their start values either way). fmpy 0.3's SSP
     runner needs that: it wires an unconnected input connector to the source of the
     component's previous connected input (quickstart: ``controller.v -> plant.F_ext``).
+    ``enum_as_integer``: an Enumeration parameter as ssv:Integer (its value), not
+    ssv:Enumeration (its item's name).
     """
     driven = {(c.dst, c.dst_var) for c in sc.connections}
     from fmpy import read_model_description
@@ -156,7 +249,8 @@ def build_ssp(sc: Scenario, fmu_paths: dict[str, Path],
             ET.SubElement(c, _q("ssc", v.type), **attrs)
         if inst.parameters:
             ssv_name = f"resources/{inst.name}.ssv"
-            members[ssv_name] = _ssv(sc.name, inst.parameters, md_vars, unit_defs)
+            members[ssv_name] = _ssv(sc.name, inst.parameters, md_vars, unit_defs,
+                                     enum_as_integer)
             binds = ET.SubElement(comp, _q("ssd", "ParameterBindings"))
             ET.SubElement(binds, _q("ssd", "ParameterBinding"), source=ssv_name)
     if sc.connections:
@@ -188,17 +282,24 @@ def is_our_ssp(path: str | Path) -> bool:
 
 
 def export_ssp(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
-               dest: str | Path | None = None, unconnected_inputs: bool = True) -> Path:
+               dest: str | Path | None = None, unconnected_inputs: bool = True,
+               importer: str = "ssp") -> Path:
     """Write ``dest`` (default ``<scenario>.ssp``), validate it, and return its path.
 
-    ``unconnected_inputs``: see ``build_ssp``.
+    ``importer`` (a key of IMPORTERS): write what that importer reads; ImporterError,
+    before anything is written, if ``sc`` sets what it cannot (``cannot_run``).
+    ``unconnected_inputs``: see ``build_ssp`` (False also where the importer says so).
     """
+    if why := cannot_run(sc, importer):
+        raise ImporterError(f"{sc.name}: {why}")
+    imp = IMPORTERS[importer]
     if fmu_paths is None:
         from ..fmus.builder import ensure_fmus
 
         fmu_paths = ensure_fmus()
     dest = Path(dest) if dest is not None else Path(f"{sc.name}.ssp")
-    members = build_ssp(sc, fmu_paths, unconnected_inputs)
+    members = build_ssp(sc, fmu_paths, unconnected_inputs and imp.unconnected_inputs,
+                        imp.enum_as_integer)
     dest.parent.mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
