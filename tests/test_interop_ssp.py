@@ -234,6 +234,29 @@ def test_fmpy_ssp_starts_connectors_at_zero(fmus, capsys):
     assert rc == 1 and _table(text)["ours (jacobi) vs fmpy.ssp"] > 1e-9, text
 
 
+def test_libcosim_and_ecos_set_the_disturbance_string(fmus, tmp_path):
+    """String parameters reach libcosim and ecos: pushes moved to 0.1 and 0.3 s (a String,
+    start_times) give our Jacobi y within 1e-9 m, not the y without pushes."""
+    pytest.importorskip("libcosimpy")
+    _need_ecos()
+    sc = load_scenario(REPO / "scenarios" / "paper_exp_sine_constrained.toml").with_overrides(
+        stop=0.5, sets=["disturbance.start_times=0.1, 0.3"])
+    ours = crossrun.run_ours(sc, fmus, "jacobi")
+    no_push = crossrun.run_ours(sc.with_overrides(sets=["disturbance.start_times=7, 9"]), fmus,
+                                "jacobi")
+    assert crossrun.compare(ours, no_push)[0] > 1e-6
+    for name in ("libcosim", "ecos"):
+        got = crossrun.run_importer(sc, fmus, name, tmp_path)
+        assert crossrun.compare(ours, got) == (pytest.approx(0.0, abs=1e-9), 5000), name
+
+
+def test_interop_names_an_unknown_importer(tmp_path):
+    r = _pmlm("interop", "quickstart", "--importers", "libcosim,ecoss", cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.splitlines()[-1] == (
+        "pmlm interop: error: argument --importers: expected a comma-separated list of "
+        "libcosim, ecos, fmpy, got 'libcosim,ecoss'"), r.stderr
+
+
 def test_libcosim_loads_the_ssp_with_its_default_experiment(fmus, tmp_path):
     """Without a step argument libcosim takes the OSP FixedStepAlgorithm annotation."""
     pytest.importorskip("libcosimpy")

@@ -240,8 +240,8 @@ Pair = tuple[str, str, float, int]
 
 #: The SSP importers ``pmlm interop`` runs: name (a key of ssp.IMPORTERS) -> runner.
 IMPORTER_RUNS: dict[str, Callable[[Scenario, Path], Series]] = {
-    "libcosim": run_libcosim, "fmpy": run_fmpy_ssp, "ecos": run_ecos}
-_LABELS = {"libcosim": "libcosim", "fmpy": "fmpy.ssp", "ecos": "ecos"}
+    "libcosim": run_libcosim, "ecos": run_ecos, "fmpy": run_fmpy_ssp}
+_LABELS = {"libcosim": "libcosim", "ecos": "ecos", "fmpy": "fmpy.ssp"}
 
 
 def run_importer(sc: Scenario, fmu_paths: dict[str, Path], name: str, folder: Path) -> Series:
