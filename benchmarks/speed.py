@@ -111,8 +111,8 @@ def libcosim_settable(sc):
 def ours_vs_libcosim(fmus, repeat: int) -> tuple[float, float, str]:
     """(ours Jacobi s, libcosim s, note) on quickstart, medians."""
     from pmlm_model.cosim.scenario import load_scenario, resolve_scenario
-    from pmlm_model.interop.crossrun import enumerations_set, run_libcosim, run_ours
-    from pmlm_model.interop.ssp import export_ssp
+    from pmlm_model.interop.crossrun import run_libcosim, run_ours
+    from pmlm_model.interop.ssp import enumerations_set, export_ssp
 
     sc = load_scenario(resolve_scenario("quickstart"))
     dropped = enumerations_set(sc)

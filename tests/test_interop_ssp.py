@@ -250,6 +250,21 @@ def test_libcosim_and_ecos_set_the_disturbance_string(fmus, tmp_path):
         assert crossrun.compare(ours, got) == (pytest.approx(0.0, abs=1e-9), 5000), name
 
 
+def test_an_ecos_run_that_fails_says_why(fmus, tmp_path):
+    """ecospy raises a bare Exception; the series says what ecos said and counts as cannot."""
+    _need_ecos()
+    sc = load_scenario(QUICKSTART).with_overrides(stop=0.01, sets=["trajectory.kind=sine"])
+    members = build_ssp(sc, fmus, enum_as_integer=True)
+    del members["resources/Trajectory.fmu"]
+    broken = tmp_path / "broken.ssp"
+    with zipfile.ZipFile(broken, "w") as zf:
+        for n, b in members.items():
+            zf.writestr(n, b)
+    s = crossrun.run_ecos(sc, broken)
+    assert s.y is None and s.cannot and s.skipped.startswith("failed to load: "), s.skipped
+    assert "Trajectory.fmu" in s.skipped
+
+
 def test_interop_names_an_unknown_importer(tmp_path):
     r = _pmlm("interop", "quickstart", "--importers", "libcosim,ecoss", cwd=tmp_path)
     assert r.returncode == 2 and r.stderr.splitlines()[-1] == (

@@ -29,10 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..cosim.scenario import Scenario
-from .ssp import ImporterError, cannot_run, enumerations_set, export_ssp, unreadable
-
-__all__ = ["enumerations_set", "interop", "run_ecos", "run_fmpy_ssp", "run_libcosim",
-           "run_ours"]
+from .ssp import ImporterError, cannot_run, export_ssp, unreadable
 
 #: What fmpy 0.3's ``simulate_ssp`` does not do, and what the adapter here does instead.
 FMPY_SSP_LIMITS = (
@@ -65,7 +62,8 @@ class Series:
     y: np.ndarray | None = None
     wall_s: float = 0.0
     skipped: str = ""
-    #: the importer cannot run the scenario as our master does (not merely absent)
+    #: the importer cannot run the scenario as our master does, or its run failed
+    #: (not merely absent)
     cannot: bool = False
 
 
@@ -127,7 +125,7 @@ def run_libcosim(sc: Scenario, ssp: Path) -> Series:
     ok = execution.step(n)
     wall = time.perf_counter() - wall
     if not ok:
-        return Series("libcosim", skipped="a step failed")
+        return Series("libcosim", skipped="a step failed", cannot=True)
     # from step 1: libcosimpy trims samples by counting step numbers equal to 0, which
     # would drop one sample if step 0 were requested.
     tp, steps, y = obs.time_series_real_samples(idx, refs[var], 1, n)
@@ -208,16 +206,23 @@ def run_ecos(sc: Scenario, ssp: Path) -> Series:
         with zipfile.ZipFile(ssp) as zf:
             zf.extractall(folder)
         wall = time.perf_counter()
-        sim = EcosSimulation(step_size=ex.step, ssp_path=folder)
+        try:  # ecospy raises Exception with ecos's last error message
+            sim = EcosSimulation(step_size=ex.step, ssp_path=folder)
+        except Exception as exc:
+            return Series("ecos", skipped=f"failed to load: {exc}", cannot=True)
         try:
             # ecos applies the component-bound SSV sets only when init() names one
             if not sim.init(ex.start, parameter_set=sc.name):
-                return Series("ecos", skipped=f"init failed: {EcosLib.get_last_error()}")
+                return Series("ecos", skipped=f"init failed: {EcosLib.get_last_error()}",
+                              cannot=True)
             for _ in range(ex.n_steps):
                 sim.step(1)
                 t.append(sim.get_time())
                 y.append(sim.get_real(f"{inst}::{var}"))
             sim.terminate()
+        except Exception as exc:
+            return Series("ecos", skipped=f"failed at t = {sim.get_time():g} s: {exc}",
+                          cannot=True)
         finally:
             sim.free()
         wall = time.perf_counter() - wall
