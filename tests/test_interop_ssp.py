@@ -250,6 +250,23 @@ def test_libcosim_and_ecos_set_the_disturbance_string(fmus, tmp_path):
         assert crossrun.compare(ours, got) == (pytest.approx(0.0, abs=1e-9), 5000), name
 
 
+def test_a_late_start_runs_in_libcosim_and_ecos_refuses_it(fmus, tmp_path, capsys):
+    """quickstart (sine) from 0.2 s to 0.5 s: libcosim starts its clock at the SSD's
+    startTime and agrees; ecos starts at 0 whatever init() is given, so it is not run."""
+    pytest.importorskip("libcosimpy")
+    _need_ecos()
+    text = QUICKSTART.read_text().replace("start = 0.0", "start = 0.2").replace(
+        "stop = 1.0", "stop = 0.5").replace("[scenario]", '[scenario]\nname = "late"')
+    (tmp_path / "late.toml").write_text(text)
+    rc = main(["interop", str(tmp_path / "late.toml"), "--set", "trajectory.kind=sine",
+               "--quiet", "--importers", "libcosim,ecos",
+               "--fmu-dir", str(fmus["PMLMPlant"].parent)])
+    out = capsys.readouterr().out
+    assert rc == 1 and "0.2..0.5 s (3000 communication points)" in out, out
+    assert _table(out)["ours (jacobi) vs libcosim"] <= 1e-9, out
+    assert "ecos                   not run: ecos (ecospy 0.7.2) cannot start at 0.2 s" in out
+
+
 def test_an_ecos_run_that_fails_says_why(fmus, tmp_path):
     """ecospy raises a bare Exception; the series says what ecos said and counts as cannot."""
     _need_ecos()

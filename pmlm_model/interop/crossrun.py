@@ -129,7 +129,7 @@ def run_libcosim(sc: Scenario, ssp: Path) -> Series:
     # from step 1: libcosimpy trims samples by counting step numbers equal to 0, which
     # would drop one sample if step 0 were requested.
     tp, steps, y = obs.time_series_real_samples(idx, refs[var], 1, n)
-    t = ex.start + np.asarray(tp, dtype=float) * 1e-9
+    t = np.asarray(tp, dtype=float) * 1e-9  # from the SSD's startTime on
     del execution
     return Series("libcosim", t, np.asarray(y, dtype=float), wall)
 
@@ -199,7 +199,7 @@ def run_ecos(sc: Scenario, ssp: Path) -> Series:
     EcosLib.set_log_level("err")
     ex = sc.experiment
     inst, var = sc.checks.signal.split(".", 1)
-    t, y = [], []
+    y = []
     # ecos reads an unpacked folder as it is; an .ssp it unpacks into the system's
     # temporary folder and leaves there (ecospy 0.7.2)
     with tempfile.TemporaryDirectory(prefix="pmlm-ecos-") as folder:
@@ -217,8 +217,8 @@ def run_ecos(sc: Scenario, ssp: Path) -> Series:
                               cannot=True)
             for _ in range(ex.n_steps):
                 sim.step(1)
-                t.append(sim.get_time())
                 y.append(sim.get_real(f"{inst}::{var}"))
+            end = sim.get_time()  # it adds up its time step by step; y is after each step
             sim.terminate()
         except Exception as exc:
             return Series("ecos", skipped=f"failed at t = {sim.get_time():g} s: {exc}",
@@ -226,7 +226,10 @@ def run_ecos(sc: Scenario, ssp: Path) -> Series:
         finally:
             sim.free()
         wall = time.perf_counter() - wall
-    return Series("ecos", np.asarray(t), np.asarray(y), wall)
+    grid = _grid(sc)
+    if abs(end - grid[-1]) > 0.5 * ex.step:
+        return Series("ecos", skipped=f"ended at t = {end:g} s, not {grid[-1]:g} s", cannot=True)
+    return Series("ecos", grid, np.asarray(y), wall)
 
 
 def compare(a: Series, b: Series) -> tuple[float, int]:

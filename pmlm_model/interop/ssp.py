@@ -55,6 +55,8 @@ class Importer:
     no_enumerations: str = ""
     unconnected_inputs: bool = True  #: give inputs that no connection drives a connector
     strings: bool = True  #: it sets String parameters
+    #: why it cannot start after t = 0 ("" if it can)
+    no_late_start: str = ""
 
 
 #: ``pmlm export-ssp --for NAME``: "ssp" is SSP 1.0 as the standard writes it.
@@ -68,7 +70,9 @@ IMPORTERS = {
         "ecos (ecospy 0.7.2)", enum_as_integer=True,
         no_enumerations="it leaves FMI 2.0 Enumeration variables out of the model ('No "
         "variable named ... of type int') and refuses an ssv:Enumeration ('Unknown XML "
-        "node in ssv:Parameter')"),
+        "node in ssv:Parameter')",
+        no_late_start="its clock starts at 0 whatever the start time (init's startTime "
+        "reaches only the FMUs' setup), so the FMUs would step from 0"),
     "fmpy": Importer("fmpy.ssp (fmpy 0.3.32)", enum_as_integer=True,
                      unconnected_inputs=False, strings=False),
 }
@@ -104,6 +108,8 @@ def cannot_run(sc: Scenario, importer: str) -> str:
     if imp.no_enumerations and (enums := enumerations_set(sc)):
         return (f"{imp.tool} cannot set {', '.join(enums)}: {imp.no_enumerations}; it would "
                 "run the FMU's start value instead")
+    if imp.no_late_start and sc.experiment.start != 0:
+        return f"{imp.tool} cannot start at {sc.experiment.start:g} s: {imp.no_late_start}"
     if not imp.strings and (strings := strings_set(sc)):
         return f"{imp.tool} cannot set String parameters ('Unsupported type: String'): " + \
             ", ".join(strings)
