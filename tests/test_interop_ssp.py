@@ -46,7 +46,12 @@ def test_export_is_valid_and_complete(fmus, tmp_path, capsys):
     out = tmp_path / "quickstart.ssp"
     assert main(["export-ssp", "quickstart", "-o", str(out), "--quiet",
                  "--fmu-dir", str(fmus["PMLMPlant"].parent)]) == 0
-    assert "valid against fmpy's SSP 1.0 schemas" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "valid against fmpy's SSP 1.0 schemas" in text
+    assert text.splitlines()[-1] == (
+        "note: trajectory.kind written as ssv:Enumeration (SSP 1.0), which libcosim, ecos, "
+        "fmpy.ssp do not read; for fmpy.ssp export with --for fmpy; libcosim, ecos cannot run "
+        "quickstart (--for libcosim, --for ecos says why)")
     assert validate_ssp(out) == []
     sc = load_scenario(QUICKSTART)
     from fmpy.ssp.ssd import read_ssd

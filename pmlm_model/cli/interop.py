@@ -17,12 +17,13 @@ from .common import (
     fmu_paths,
     load_one,
     own_file,
+    shown,
     writable_dir,
 )
 
 
 def _cmd_export_ssp(args: argparse.Namespace) -> int:
-    from ..interop.ssp import cannot_run, export_ssp, is_our_ssp
+    from ..interop.ssp import cannot_run, export_ssp, is_our_ssp, standard_export_note
 
     try:
         sc = load_one(args)
@@ -39,6 +40,8 @@ def _cmd_export_ssp(args: argparse.Namespace) -> int:
     print(f"{path}: {len(sc.fmus)} components, {len(sc.connections)} connections, "
           f"{n} parameters, start {sc.experiment.start:g} s, stop {sc.experiment.stop:g} s, "
           f"step {sc.experiment.step:g} s; valid against fmpy's SSP 1.0 schemas")
+    if args.importer == "ssp" and (note := standard_export_note(sc)):
+        print(shown(f"note: {note}"))
     return EXIT_OK
 
 
@@ -72,8 +75,8 @@ def _cmd_interop(args: argparse.Namespace) -> int:
     jacobi = [d for a, b, d, _ in pairs if "gauss-seidel" not in a + b and math.isfinite(d)]
     cannot = [s.master for s in series if s.cannot]
     if cannot:
-        print(f"pmlm: error: {sc.name}: {', '.join(cannot)} cannot run it as our master does "
-              "(see 'not run' above)", file=sys.stderr)
+        print(shown(f"pmlm: error: {sc.name}: {', '.join(cannot)} cannot run it as our master "
+                    "does (see 'not run' above)"), file=sys.stderr)
     return EXIT_FAIL if cannot or any(d > args.tol for d in jacobi) else EXIT_OK
 
 

@@ -116,6 +116,34 @@ def cannot_run(sc: Scenario, importer: str) -> str:
     return ""
 
 
+def _enumeration_parameters(sc: Scenario) -> list[str]:
+    """The Enumeration parameters ``sc`` writes into its SSV sets, as "instance.name"."""
+    from ..interfaces import enum_items, variables
+
+    return [f"{inst.name}.{v.name}" for inst in sc.fmus.values() for v in variables(inst.type)
+            if enum_items(v) and v.name in inst.parameters]
+
+
+def standard_export_note(sc: Scenario) -> str:
+    """For the SSP 1.0 export (``--for ssp``): which importers of IMPORTERS cannot read
+    it and what to do instead; "" where every one reads it."""
+    enums = _enumeration_parameters(sc)
+    if not enums:
+        return ""
+    names = {n: i.tool.split(" (")[0] for n, i in IMPORTERS.items() if i.enum_as_integer}
+    cannot = [n for n in names if cannot_run(sc, n)]
+    can = [n for n in names if n not in cannot]
+    note = (f"{', '.join(enums)} written as ssv:Enumeration (SSP 1.0), which "
+            f"{', '.join(names.values())} do not read")
+    if can:
+        note += f"; for {', '.join(names[n] for n in can)} export with " + \
+            ", ".join(f"--for {n}" for n in can)
+    if cannot:
+        note += (f"; {', '.join(names[n] for n in cannot)} cannot run {sc.name} ("
+                 + ", ".join(f"--for {n}" for n in cannot) + " says why)")
+    return note
+
+
 def unreadable(ssp: str | Path, importer: str) -> str:
     """Why ``importer`` cannot read the archive ``ssp`` (its ssv:Enumeration parameters,
     where the importer reads none: libcosim would abort the process); "" if it can."""
