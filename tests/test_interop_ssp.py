@@ -239,17 +239,18 @@ def test_fmpy_ssp_starts_connectors_at_zero(fmus, capsys):
     assert rc == 1 and _table(text)["ours (jacobi) vs fmpy.ssp"] > 1e-9, text
 
 
-def test_libcosim_and_ecos_set_the_disturbance_string(fmus, tmp_path):
-    """String parameters reach libcosim and ecos: pushes moved to 0.1 and 0.3 s (a String,
-    start_times) give our Jacobi y within 1e-9 m, not the y without pushes."""
+def test_libcosim_and_ecos_set_a_string_and_a_false_boolean(fmus, tmp_path):
+    """String and Boolean parameters reach libcosim and ecos: the unconstrained experiment
+    (constrained = false) with its pushes moved to 0.1 and 0.3 s (start_times, a String)
+    gives our Jacobi y within 1e-9 m, not the y without pushes or with constraints."""
     pytest.importorskip("libcosimpy")
     _need_ecos()
-    sc = load_scenario(REPO / "scenarios" / "paper_exp_sine_constrained.toml").with_overrides(
+    sc = load_scenario(REPO / "scenarios" / "paper_exp_sine_unconstrained.toml").with_overrides(
         stop=0.5, sets=["disturbance.start_times=0.1, 0.3"])
     ours = crossrun.run_ours(sc, fmus, "jacobi")
-    no_push = crossrun.run_ours(sc.with_overrides(sets=["disturbance.start_times=7, 9"]), fmus,
-                                "jacobi")
-    assert crossrun.compare(ours, no_push)[0] > 1e-6
+    for other in ("disturbance.start_times=7, 9", "controller.constrained=true"):
+        assert crossrun.compare(ours, crossrun.run_ours(sc.with_overrides(sets=[other]), fmus,
+                                                        "jacobi"))[0] > 1e-6, other
     for name in ("libcosim", "ecos"):
         got = crossrun.run_importer(sc, fmus, name, tmp_path)
         assert crossrun.compare(ours, got) == (pytest.approx(0.0, abs=1e-9), 5000), name
