@@ -239,18 +239,20 @@ def test_fmpy_ssp_starts_connectors_at_zero(fmus, capsys):
     assert rc == 1 and _table(text)["ours (jacobi) vs fmpy.ssp"] > 1e-9, text
 
 
-def test_libcosim_and_ecos_set_a_string_and_a_false_boolean(fmus, tmp_path):
-    """String and Boolean parameters reach libcosim and ecos: the unconstrained experiment
-    (constrained = false) with its pushes moved to 0.1 and 0.3 s (start_times, a String)
-    gives our Jacobi y within 1e-9 m, not the y without pushes or with constraints."""
+def test_libcosim_and_ecos_set_a_string_a_false_boolean_and_an_integer(fmus, tmp_path):
+    """String, Boolean and Integer parameters reach libcosim and ecos: the unconstrained
+    experiment (constrained = false) with its pushes moved to 0.1 and 0.3 s (start_times,
+    a String) and the plant's RK4 (integrator = 0) gives our Jacobi y within 1e-9 m, not
+    the y without pushes, with constraints or with RODAS3."""
     pytest.importorskip("libcosimpy")
     _need_ecos()
     sc = load_scenario(REPO / "scenarios" / "paper_exp_sine_unconstrained.toml").with_overrides(
-        stop=0.5, sets=["disturbance.start_times=0.1, 0.3"])
+        stop=0.5, sets=["disturbance.start_times=0.1, 0.3", "plant.integrator=0"])
     ours = crossrun.run_ours(sc, fmus, "jacobi")
-    for other in ("disturbance.start_times=7, 9", "controller.constrained=true"):
+    for other, by in (("disturbance.start_times=7, 9", 1e-6),
+                      ("controller.constrained=true", 1e-6), ("plant.integrator=1", 1e-8)):
         assert crossrun.compare(ours, crossrun.run_ours(sc.with_overrides(sets=[other]), fmus,
-                                                        "jacobi"))[0] > 1e-6, other
+                                                        "jacobi"))[0] > by, other
     for name in ("libcosim", "ecos"):
         got = crossrun.run_importer(sc, fmus, name, tmp_path)
         assert crossrun.compare(ours, got) == (pytest.approx(0.0, abs=1e-9), 5000), name
