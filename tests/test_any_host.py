@@ -374,7 +374,7 @@ def test_shipped_binary_needs_glibc_2_17_and_no_cpp_runtime(fmus):
     assert facts["needed"] and set(facts["needed"]) <= bw.ALLOWED_NEEDED
     assert bw._version_key(facts["glibc_max"]) <= (2, 17)
     assert facts["other_versions"] == [] and facts["undefined_python"] == []
-    assert facts["exported_fmi2"] == 34
+    assert facts["exported_fmi2"] == 44  # 34 co-simulation and common, 10 Model Exchange
     table = subprocess.run(["objdump", "-T", str(shipped)], capture_output=True, text=True,
                            check=True).stdout
     assert "GLIBCXX" not in table and "libstdc++" not in str(facts["needed"])
@@ -391,4 +391,9 @@ def test_rebuild_is_byte_identical():
                         "--check"], capture_output=True, text=True, timeout=600, cwd=REPO)
     assert p.returncode == 0 and "identical" in p.stdout, p.stdout + p.stderr
     info = json.loads(bw.MANIFEST.read_text())
-    assert info["binaries"]["linux64/pmlm_fmi2.so"]["source_sha256"] == bw._sha256(bw.SOURCE)
+    assert info["binaries"]["linux64/pmlm_fmi2.so"]["source_sha256"] == bw.source_digest("fmi2")
+    assert info["fmi3"]["binaries"]["x86_64-linux/pmlm_fmi3.so"]["source_sha256"] == \
+        bw.source_digest("fmi3")
+    # the digest covers the shared host and the embedded Python, not only the entry points
+    assert {"pmlm_host.c", "pmlm_host.h", "pmlm_entries.h", "adapter.py", "python_info.py"} <= {
+        Path(f).name for f in info["sources"]}

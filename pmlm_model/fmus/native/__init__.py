@@ -1,4 +1,6 @@
-"""The FMUs' native binaries (``src/pmlm_fmi2.c``, ``src/pmlm_fmi3.c``, built by ``build_wrapper``).
+"""The FMUs' native binaries: the FMI 2.0 (``src/pmlm_fmi2.c``) and FMI 3.0 (``src/pmlm_fmi3.c``)
+entry points over one Python host (``src/pmlm_host.c``) and adapter (``adapter.py``),
+built by ``build_wrapper``.
 
 ``wrapper_binaries(pythonfmu_version)`` lists the shipped binaries that replace
 pythonfmu's prebuilt wrapper in an FMU: those recorded in ``wrapper.json`` for that

@@ -1,54 +1,27 @@
 /*
- * pmlm_fmi2: the FMI 2.0 co-simulation binary of the PMLM FMUs (pmlm_model/fmus/native).
+ * pmlm_fmi2: the FMI 2.0 entry points of the PMLM FMUs' binary (pmlm_model/fmus/native),
+ * co-simulation and Model Exchange, over the Python host of pmlm_host.c.
  *
- * It runs a pythonfmu ``Fmi2Slave`` subclass (the FMU's resources/slavemodule.txt names
- * its module) and forwards each fmi2 call to it, like pythonfmu's own wrapper, with
- * these differences:
+ * It runs a pythonfmu ``Fmi2Slave`` subclass (the adapter's Fmi2Instance): the slave
+ * class's ``FMI_INTERFACES`` (absent: ("CoSimulation",)) says which fmi2Type
+ * fmi2Instantiate accepts. Besides what the host does (pmlm_host.c's header):
  *
- * - No Python symbol is linked: the Python C API (stable ABI, CPython 3.10+) is looked
- *   up at fmi2Instantiate time, from the first of (see find_python):
- *     1. an interpreter already in the process (fmpy, libcosimpy, any Python host),
- *     2. PMLM_LIBPYTHON (a libpython3.X.so) or PMLM_PYTHON (an interpreter),
- *     3. the interpreter the FMU was built with (resources/pmlm_python.txt), if present,
- *     4. python3 (then python) on PATH, asked for its shared library,
- *     5. the dynamic loader's search path (libpython3.14.so.1.0 ... libpython3.10.so.1.0).
- *   A libpython found in 2-5 is loaded RTLD_GLOBAL and initialised once (no signal
- *   handlers, home set to that interpreter's prefix), and never finalised.
- *   When none is found, fmi2Instantiate logs what was tried and what to set, and fails.
  * - fmuResourceLocation may be any form FMI 2.0 allows: file:///p, file:/p,
- *   file://localhost/p, percent-encoded UTF-8 (see resource_path).
- * - Messages of status fmi2Error and fmi2Fatal reach the logger whatever loggingOn and
- *   the categories say (FMI 2.0 allows it); the others follow fmi2SetDebugLogging.
- * - A Python exception returns fmi2Error with its text, and the instance stays usable
- *   (fmi2SetFMUstate, fmi2Reset, fmi2FreeInstance after an error).
+ *   file://localhost/p, percent-encoded UTF-8. The logger takes a printf format: each
+ *   '%' of a message is doubled.
  * - fmi2SetRealInputDerivatives / fmi2GetRealOutputDerivatives call the slave's
  *   set_real_input_derivatives(vrs, orders, values) / get_real_output_derivatives(vrs,
  *   orders) when its class has them (else fmi2Error, not supported by this FMU).
- * - Plain C, no C++ runtime, no static destructors: nothing runs at process exit.
+ * - Model Exchange: the slave's pythonfmu3 ModelExchange methods (set_time,
+ *   get_continuous_states, ..., update_discrete_states -> fmi2EventInfo).
  *
  * Build: python -m pmlm_model.fmus.native.build_wrapper (zig cc, glibc 2.17 baseline).
  */
-#define _GNU_SOURCE
 #include <math.h>
-#include <stdarg.h>
-#include <stddef.h>
-#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#ifdef _WIN32
-#include <windows.h>
-#define EXPORT __declspec(dllexport)
-#else
-#include <dlfcn.h>
-#include <pthread.h>
-#include <spawn.h>
-#include <sys/stat.h>
-#include <sys/wait.h>
-#include <unistd.h>
-#define EXPORT __attribute__((visibility("default")))
-extern char **environ;
-#endif
+#include "pmlm_host.h"
 
 /* ---- FMI 2.0 types (fmi2TypesPlatform.h, fmi2FunctionTypes.h) --------------------- */
 
@@ -83,245 +56,39 @@ typedef struct {
     fmi2ComponentEnvironment componentEnvironment;
 } fmi2CallbackFunctions;
 
+typedef struct {
+    fmi2Boolean newDiscreteStatesNeeded;
+    fmi2Boolean terminateSimulation;
+    fmi2Boolean nominalsOfContinuousStatesChanged;
+    fmi2Boolean valuesOfContinuousStatesChanged;
+    fmi2Boolean nextEventTimeDefined;
+    fmi2Real nextEventTime;
+} fmi2EventInfo;
+
 #define fmi2True 1
 #define fmi2False 0
 
-/* ---- the Python C API, by pointer (stable ABI functions only) ---------------------- */
+/* the host's statuses and kinds are FMI 2.0's */
+typedef char same_numbers[(H_ERROR == (int)fmi2Error && H_FATAL == (int)fmi2Fatal &&
+                           KIND_ME == (int)fmi2ModelExchange &&
+                           KIND_CS == (int)fmi2CoSimulation) ? 1 : -1];
 
-typedef struct _object PyObject;
-typedef ptrdiff_t Py_ssize_t;
-typedef int PyGILState_STATE;
-typedef struct _ts PyThreadState;
-
-static struct {
-    int (*Py_IsInitialized)(void);
-    void (*Py_InitializeEx)(int);
-    PyThreadState *(*PyEval_SaveThread)(void);
-    PyGILState_STATE (*PyGILState_Ensure)(void);
-    void (*PyGILState_Release)(PyGILState_STATE);
-    void (*Py_IncRef)(PyObject *);
-    void (*Py_DecRef)(PyObject *);
-    PyObject *(*PyImport_ImportModule)(const char *);
-    PyObject *(*PyObject_GetAttrString)(PyObject *, const char *);
-    PyObject *(*PyObject_GetAttr)(PyObject *, PyObject *);
-    PyObject *(*PyUnicode_InternFromString)(const char *);
-    PyObject *(*PyObject_CallObject)(PyObject *, PyObject *);
-    PyObject *(*PyTuple_New)(Py_ssize_t);
-    int (*PyTuple_SetItem)(PyObject *, Py_ssize_t, PyObject *);
-    PyObject *(*PyTuple_GetItem)(PyObject *, Py_ssize_t);
-    Py_ssize_t (*PyTuple_Size)(PyObject *);
-    PyObject *(*PyBytes_FromStringAndSize)(const char *, Py_ssize_t);
-    char *(*PyBytes_AsString)(PyObject *);
-    Py_ssize_t (*PyBytes_Size)(PyObject *);
-    PyObject *(*PyUnicode_FromString)(const char *);
-    PyObject *(*PyUnicode_DecodeFSDefault)(const char *);
-    PyObject *(*PyUnicode_AsUTF8String)(PyObject *);
-    PyObject *(*PyLong_FromLong)(long);
-    long (*PyLong_AsLong)(PyObject *);
-    PyObject *(*PyFloat_FromDouble)(double);
-    int (*PyObject_IsTrue)(PyObject *);
-    PyObject *(*PyList_New)(Py_ssize_t);
-    int (*PyList_SetItem)(PyObject *, Py_ssize_t, PyObject *);
-    PyObject *(*PySequence_GetItem)(PyObject *, Py_ssize_t);
-    Py_ssize_t (*PyObject_Size)(PyObject *);
-    PyObject *(*PyLong_FromUnsignedLong)(unsigned long);
-    double (*PyFloat_AsDouble)(PyObject *);
-    PyObject *(*PyObject_Repr)(PyObject *);
-    PyObject *(*PyDict_New)(void);
-    PyObject *(*PyDict_GetItemString)(PyObject *, const char *);
-    PyObject *(*PyErr_Occurred)(void);
-    void (*PyErr_Fetch)(PyObject **, PyObject **, PyObject **);
-    void (*PyErr_NormalizeException)(PyObject **, PyObject **, PyObject **);
-    void (*PyErr_Clear)(void);
-    /* optional: used when this binary starts the interpreter itself */
-    void (*Py_SetPythonHome)(const wchar_t *);
-    wchar_t *(*Py_DecodeLocale)(const char *, size_t *);
-} P;
-
-#define PY_REQUIRED                                                                   \
-    X(Py_IsInitialized) X(Py_InitializeEx) X(PyEval_SaveThread) X(PyGILState_Ensure)  \
-    X(PyGILState_Release) X(Py_IncRef) X(Py_DecRef) X(PyImport_ImportModule)          \
-    X(PyObject_GetAttrString) X(PyObject_CallObject) X(PyTuple_New) X(PyTuple_SetItem) \
-    X(PyTuple_GetItem) X(PyTuple_Size) X(PyBytes_FromStringAndSize) X(PyBytes_AsString) \
-    X(PyBytes_Size) X(PyUnicode_FromString) X(PyUnicode_DecodeFSDefault)              \
-    X(PyUnicode_AsUTF8String) X(PyLong_FromLong) X(PyLong_AsLong) X(PyFloat_FromDouble) \
-    X(PyObject_IsTrue) X(PyObject_Repr) X(PyDict_New) X(PyDict_GetItemString)         \
-    X(PyErr_Occurred) X(PyErr_Fetch) X(PyErr_NormalizeException) X(PyErr_Clear)         \
-    X(PyList_New) X(PyList_SetItem) X(PySequence_GetItem) X(PyObject_Size)              \
-    X(PyLong_FromUnsignedLong) X(PyFloat_AsDouble) X(PyObject_GetAttr)                  \
-    X(PyUnicode_InternFromString)
-
-/* The Python half of the wrapper: finds the slave class, converts values, drains and
- * filters the slave's log queue. Run once per process (per loaded copy of this binary). */
-static const char ADAPTER[] =
-    "import array, importlib, os, sys\n"
-    "\n"
-    "def _slave_class(resources):\n"
-    "    with open(os.path.join(resources, 'slavemodule.txt'), encoding='utf-8') as f:\n"
-    "        name = f.readline().strip()\n"
-    "    if resources not in sys.path:\n"
-    "        sys.path.insert(0, resources)\n"
-    "    mod = importlib.import_module(name)\n"
-    "    best, depth = None, 0\n"
-    "    for obj in list(vars(mod).values()):\n"
-    "        if not isinstance(obj, type):\n"
-    "            continue\n"
-    "        names = [c.__name__ for c in obj.__mro__]\n"
-    "        d = max((i for i, n in enumerate(names) if n == 'Fmi2Slave'), default=0)\n"
-    "        if d > depth:\n"
-    "            best, depth = obj, d\n"
-    "    if best is None:\n"
-    "        raise ImportError(f'module {name} (resources/slavemodule.txt) defines no '\n"
-    "                          'Fmi2Slave subclass')\n"
-    "    return best\n"
-    "\n"
-    "class Instance:\n"
-    "    def __init__(self, name, resources, visible):\n"
-    "        self.kwargs = dict(instance_name=name, resources=resources, logger=0,\n"
-    "                           visible=visible)\n"
-    "        self.cls = _slave_class(resources)\n"
-    "        self.logging_on, self.categories = False, ()\n"
-    "        self.slave = self.cls(**self.kwargs)\n"
-    "\n"
-    "    def reset(self):\n"
-    "        self.slave = None\n"
-    "        self.slave = self.cls(**self.kwargs)\n"
-    "\n"
-    "    def set_logging(self, on, categories):\n"
-    "        self.logging_on = bool(on)\n"
-    "        self.categories = tuple(c.decode('utf-8', 'replace') for c in categories)\n"
-    "\n"
-    "    def drain(self):\n"
-    "        s = self.slave\n"
-    "        q = getattr(s, 'log_queue', None) if s is not None else None\n"
-    "        if not q:\n"
-    "            return ()\n"
-    "        out = []\n"
-    "        for m in list(q):\n"
-    "            status = int(m.status)\n"
-    "            cat = m.category\n"
-    "            if status >= 3 or (self.logging_on and (not self.categories\n"
-    "                                                    or cat in self.categories)):\n"
-    "                out.append((status, None if cat is None else str(cat).encode(),\n"
-    "                            str(m.msg).encode('utf-8', 'replace')))\n"
-    "        del q[:]\n"
-    "        return tuple(out)\n"
-    "\n"
-    "    def setup(self, tol_defined, tol, start, stop_defined, stop):\n"
-    "        self.slave.setup_experiment(start, stop if stop_defined else None,\n"
-    "                                    tol if tol_defined else None)\n"
-    "\n"
-    "    def enter(self):\n"
-    "        self.slave.enter_initialization_mode()\n"
-    "\n"
-    "    def exit(self):\n"
-    "        self.slave.exit_initialization_mode()\n"
-    "\n"
-    "    def terminate(self):\n"
-    "        self.slave.terminate()\n"
-    "\n"
-    "    def get_integer(self, vr):\n"
-    "        v = self.slave.get_integer(list(array.array('I', vr)))\n"
-    "        return array.array('i', [int(x) for x in v]).tobytes()\n"
-    "\n"
-    "    def get_boolean(self, vr):\n"
-    "        v = self.slave.get_boolean(list(array.array('I', vr)))\n"
-    "        return array.array('i', [1 if x else 0 for x in v]).tobytes()\n"
-    "\n"
-    "    def get_string(self, vr):\n"
-    "        v = self.slave.get_string(list(array.array('I', vr)))\n"
-    "        return tuple(str(x).encode('utf-8') for x in v)\n"
-    "\n"
-    "    def set_integer(self, vr, values):\n"
-    "        self.slave.set_integer(list(array.array('I', vr)), list(array.array('i', values)))\n"
-    "\n"
-    "    def set_boolean(self, vr, values):\n"
-    "        self.slave.set_boolean(list(array.array('I', vr)),\n"
-    "                               [bool(x) for x in array.array('i', values)])\n"
-    "\n"
-    "    def set_string(self, vr, values):\n"
-    "        self.slave.set_string(list(array.array('I', vr)),\n"
-    "                              [v.decode('utf-8', 'surrogateescape') for v in values])\n"
-    "\n"
-    "    def get_state(self):\n"
-    "        return (self.slave._get_fmu_state(),)\n"
-    "\n"
-    "    def set_state(self, state):\n"
-    "        self.slave._set_fmu_state(state[0])\n"
-    "\n"
-    "    def state_to_bytes(self, state):\n"
-    "        return bytes(self.cls._fmu_state_to_bytes(state[0]))\n"
-    "\n"
-    "    def state_from_bytes(self, data):\n"
-    "        return (self.cls._fmu_state_from_bytes(data),)\n";
-
-/* ---- process-wide state ------------------------------------------------------------- */
-
-#ifdef _WIN32
-static INIT_ONCE g_once = INIT_ONCE_STATIC_INIT;
-static CRITICAL_SECTION g_lock;
-static void lock(void) { EnterCriticalSection(&g_lock); }
-static void unlock(void) { LeaveCriticalSection(&g_lock); }
-static BOOL CALLBACK init_lock(PINIT_ONCE o, PVOID p, PVOID *c) {
-    (void)o; (void)p; (void)c;
-    InitializeCriticalSection(&g_lock);
-    return TRUE;
-}
-#else
-static pthread_mutex_t g_lock = PTHREAD_MUTEX_INITIALIZER;
-static void lock(void) { pthread_mutex_lock(&g_lock); }
-static void unlock(void) { pthread_mutex_unlock(&g_lock); }
-#endif
-
-static int g_python_ready = 0;       /* P filled and an interpreter initialised */
-static char g_python_from[1200];     /* where the interpreter came from (for messages) */
-static PyObject *g_instance_class;   /* adapter Instance (a new reference, never freed) */
-static PyObject *g_log_queue;        /* the interned name "log_queue" (never freed) */
-static wchar_t *g_home;              /* Py_SetPythonHome keeps the pointer: never freed */
-
-/* ---- text helpers ----------------------------------------------------------------- */
+/* ---- the instance ------------------------------------------------------------------ */
 
 typedef struct {
-    char *s;
-    size_t n, cap;
-} Buf;
-
-static void buf_add(Buf *b, const char *text) {
-    size_t k = strlen(text);
-    if (b->n + k + 1 > b->cap) {
-        size_t cap = (b->n + k + 1) * 2;
-        char *s = (char *)realloc(b->s, cap);
-        if (!s) return;
-        b->s = s;
-        b->cap = cap;
-    }
-    memcpy(b->s + b->n, text, k + 1);
-    b->n += k;
-}
-
-static void buf_addf(Buf *b, const char *fmt, ...) {
-    char tmp[2048];
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(tmp, sizeof tmp, fmt, ap);
-    va_end(ap);
-    buf_add(b, tmp);
-}
-
-static char *dup_str(const char *s) {
-    size_t n = strlen(s) + 1;
-    char *d = (char *)malloc(n);
-    if (d) memcpy(d, s, n);
-    return d;
-}
+    Host h; /* first: a Comp * is a Host * */
+    fmi2CallbackFunctions cb;
+    double last_successful_time;
+    int terminated;
+} Comp;
 
 /* FMI 2.0's logger takes a printf format: pass the message with each '%' doubled. */
-static void log_to(const fmi2CallbackFunctions *cb, const char *instance, fmi2Status status,
+static void log_to(const fmi2CallbackFunctions *cb, const char *instance, int status,
                    const char *category, const char *message) {
     if (!cb || !cb->logger) return;
     const char *m = message ? message : "";
     if (!strchr(m, '%')) {
-        cb->logger(cb->componentEnvironment, instance, status, category, m);
+        cb->logger(cb->componentEnvironment, instance, (fmi2Status)status, category, m);
         return;
     }
     size_t n = strlen(m);
@@ -333,610 +100,41 @@ static void log_to(const fmi2CallbackFunctions *cb, const char *instance, fmi2St
         if (m[i] == '%') esc[j++] = '%';
     }
     esc[j] = 0;
-    cb->logger(cb->componentEnvironment, instance, status, category, esc);
+    cb->logger(cb->componentEnvironment, instance, (fmi2Status)status, category, esc);
     free(esc);
 }
 
-/* ---- fmuResourceLocation -> a local path -------------------------------------------- */
-
-static int hexval(char c) {
-    if (c >= '0' && c <= '9') return c - '0';
-    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
-    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
-    return -1;
-}
-
-/* The directory named by a file URI: file:///p, file:/p or file://localhost/p (scheme and
- * host case-insensitive), each %XX decoded to its byte (UTF-8 names stay UTF-8 bytes).
- * A plain absolute path (not a URI; some importers pass one) is taken as it is.
- * Returns a malloc'd path or NULL with *why set. */
-static char *resource_path(const char *uri, const char **why) {
-    if (!uri || !*uri) {
-        *why = "fmuResourceLocation is empty";
-        return NULL;
-    }
-    const char *p;
-    int decode = 1;
-    if (strncmp(uri, "file:", 5) == 0 || strncmp(uri, "FILE:", 5) == 0 ||
-        (strlen(uri) > 5 && (uri[0] | 32) == 'f' && (uri[1] | 32) == 'i' &&
-         (uri[2] | 32) == 'l' && (uri[3] | 32) == 'e' && uri[4] == ':')) {
-        p = uri + 5;
-        if (p[0] == '/' && p[1] == '/') {
-            const char *host = p + 2;
-            const char *slash = strchr(host, '/');
-            if (!slash) {
-                *why = "fmuResourceLocation file://HOST has no path";
-                return NULL;
-            }
-            size_t hl = (size_t)(slash - host);
-            if (!(hl == 0 || (hl == 9 && strncasecmp(host, "localhost", 9) == 0))) {
-                *why = "fmuResourceLocation names a remote host (only file:///, file:/ "
-                       "and file://localhost/ are local)";
-                return NULL;
-            }
-            p = slash;
-        } else if (p[0] != '/') {
-            *why = "fmuResourceLocation is a relative file: URI";
-            return NULL;
-        }
-    } else if (uri[0] == '/'
-#ifdef _WIN32
-               || (uri[0] && uri[1] == ':') || uri[0] == '\\'
-#endif
-    ) {
-        p = uri;
-        decode = 0;
-    } else {
-        *why = "fmuResourceLocation is neither a file: URI nor an absolute path";
-        return NULL;
-    }
-    size_t n = strlen(p);
-    char *out = (char *)malloc(n + 1);
-    if (!out) {
-        *why = "out of memory";
-        return NULL;
-    }
-    size_t j = 0;
-    for (size_t i = 0; i < n; ++i) {
-        if (decode && p[i] == '%') {
-            int hi = i + 1 < n ? hexval(p[i + 1]) : -1;
-            int lo = i + 2 < n ? hexval(p[i + 2]) : -1;
-            if (hi < 0 || lo < 0 || (hi == 0 && lo == 0)) {
-                free(out);
-                *why = "fmuResourceLocation has an invalid %-escape";
-                return NULL;
-            }
-            out[j++] = (char)(hi * 16 + lo);
-            i += 2;
-        } else {
-            out[j++] = p[i];
-        }
-    }
-    out[j] = 0;
-#ifdef _WIN32
-    /* file:///C:/dir -> C:/dir */
-    if (decode && out[0] == '/' && out[1] && out[2] == ':') memmove(out, out + 1, j--);
-#endif
-    while (j > 1 && out[j - 1] == '/') out[--j] = 0;
-    return out;
-}
-
-/* ---- finding Python ------------------------------------------------------------------ */
-
-#ifndef _WIN32
-typedef void *Lib;
-static void *sym(Lib lib, const char *name) { return dlsym(lib, name); }
-static Lib open_lib(const char *path, Buf *tried) {
-    Lib h = dlopen(path, RTLD_NOW | RTLD_GLOBAL);
-    if (!h) buf_addf(tried, "  %s: %s\n", path, dlerror());
-    return h;
-}
-#else
-typedef HMODULE Lib;
-static void *sym(Lib lib, const char *name) { return (void *)GetProcAddress(lib, name); }
-static Lib open_lib(const char *path, Buf *tried) {
-    Lib h = LoadLibraryExA(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH);
-    if (!h) buf_addf(tried, "  %s: LoadLibrary error %lu\n", path, GetLastError());
-    return h;
-}
-#endif
-
-static int bind_api(Lib lib, Buf *tried, const char *what) {
-#define X(name)                                                                 \
-    *(void **)&P.name = sym(lib, #name);                                        \
-    if (!P.name) {                                                              \
-        buf_addf(tried, "  %s: has no %s (not CPython 3.10+?)\n", what, #name); \
-        return 0;                                                               \
-    }
-    PY_REQUIRED
-#undef X
-    *(void **)&P.Py_SetPythonHome = sym(lib, "Py_SetPythonHome");
-    *(void **)&P.Py_DecodeLocale = sym(lib, "Py_DecodeLocale");
-    /* 3.10+: the stable ABI gained Py_Version in 3.11; PyImport_... exist in all. The
-     * 3.10 check is done after initialisation (sys.version_info). */
-    return 1;
-}
-
-static int file_exists(const char *path) {
-#ifdef _WIN32
-    return GetFileAttributesA(path) != INVALID_FILE_ATTRIBUTES;
-#else
-    struct stat st;
-    return stat(path, &st) == 0 && S_ISREG(st.st_mode);
-#endif
-}
-
-#ifndef _WIN32
-/* Ask an interpreter for its shared library and prefix: lines "lib=<path>" (candidates,
- * best first) and "home=<base_prefix>". Returns the malloc'd output or NULL. */
-static const char ASK[] =
-    "import os, sys, sysconfig as s\n"
-    "v = s.get_config_var\n"
-    "print('version=%d.%d' % sys.version_info[:2])\n"
-    "names = [v('INSTSONAME'), v('LDLIBRARY')] if os.name != 'nt' else "
-    "['python3%d.dll' % sys.version_info[1], 'python3.dll']\n"
-    "dirs = [v('LIBDIR'), os.path.join(v('LIBDIR') or '', v('MULTIARCH') or ''), "
-    "sys.base_prefix, os.path.dirname(sys._base_executable)]\n"
-    "for d in dirs:\n"
-    "    for n in names:\n"
-    "        if d and n and (n.endswith('.dll') or '.so' in n):\n"
-    "            print('lib=' + os.path.join(d, n))\n"
-    "print('home=' + sys.base_prefix)\n";
-
-static char *ask_interpreter(const char *exe, Buf *tried) {
-    int fd[2];
-    if (pipe(fd) != 0) return NULL;
-    posix_spawn_file_actions_t fa;
-    posix_spawn_file_actions_init(&fa);
-    posix_spawn_file_actions_adddup2(&fa, fd[1], 1);
-    posix_spawn_file_actions_addclose(&fa, fd[0]);
-    posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", 0, 0);
-    char *argv[] = {(char *)exe, (char *)"-I", (char *)"-c", (char *)ASK, NULL};
-    pid_t pid;
-    int rc = posix_spawn(&pid, exe, &fa, NULL, argv, environ);
-    posix_spawn_file_actions_destroy(&fa);
-    close(fd[1]);
-    if (rc != 0) {
-        close(fd[0]);
-        buf_addf(tried, "  %s: cannot run it (%s)\n", exe, strerror(rc));
-        return NULL;
-    }
-    Buf out = {0};
-    char chunk[512];
-    ssize_t k;
-    while ((k = read(fd[0], chunk, sizeof chunk - 1)) > 0) {
-        chunk[k] = 0;
-        buf_add(&out, chunk);
-    }
-    close(fd[0]);
-    int st = 0;
-    waitpid(pid, &st, 0);
-    if (!WIFEXITED(st) || WEXITSTATUS(st) != 0 || !out.s) {
-        buf_addf(tried, "  %s: did not answer (not a Python 3 interpreter?)\n", exe);
-        free(out.s);
-        return NULL;
-    }
-    return out.s;
-}
-#else
-static char *ask_interpreter(const char *exe, Buf *tried) {
-    buf_addf(tried, "  %s: asking an interpreter is not implemented on Windows; set "
-             "PMLM_LIBPYTHON to its python3.dll\n", exe);
-    return NULL;
-}
-#endif
-
-/* Load the library and bind the API; on success remember the home to set. */
-static int try_lib(const char *path, const char *home, const char *origin, Buf *tried) {
-    Lib h = open_lib(path, tried);
-    if (!h) return 0;
-    char what[1100];
-    snprintf(what, sizeof what, "%s (%s)", path, origin);
-    if (!bind_api(h, tried, what)) return 0;
-    snprintf(g_python_from, sizeof g_python_from, "%s, from %s", path, origin);
-    if (home && *home && P.Py_DecodeLocale && !P.Py_IsInitialized()) {
-        g_home = P.Py_DecodeLocale(home, NULL);
-    }
-    return 1;
-}
-
-static int try_interpreter(const char *exe, const char *origin, Buf *tried) {
-    char *ans = ask_interpreter(exe, tried);
-    if (!ans) return 0;
-    char home[1024] = "", version[32] = "";
-    for (char *ln = ans; ln && *ln;) {
-        char *nl = strchr(ln, '\n');
-        if (nl) *nl = 0;
-        if (strncmp(ln, "home=", 5) == 0) snprintf(home, sizeof home, "%s", ln + 5);
-        if (strncmp(ln, "version=", 8) == 0) snprintf(version, sizeof version, "%s", ln + 8);
-        if (nl) *nl = '\n';
-        ln = nl ? nl + 1 : NULL;
-    }
-    int minor = strncmp(version, "3.", 2) == 0 ? atoi(version + 2) : 0;
-    if (minor < 10) {
-        buf_addf(tried, "  %s: Python %s (3.10+ needed)\n", exe, version);
-        free(ans);
-        return 0;
-    }
-    int ok = 0, any = 0;
-    char org[1100];
-    snprintf(org, sizeof org, "%s %s", origin, exe);
-    for (char *ln = ans; !ok && ln && *ln;) {
-        char *nl = strchr(ln, '\n');
-        if (nl) *nl = 0;
-        if (strncmp(ln, "lib=", 4) == 0 && file_exists(ln + 4)) {
-            any = 1;
-            ok = try_lib(ln + 4, home, org, tried);
-        }
-        ln = nl ? nl + 1 : NULL;
-    }
-    if (!ok && !any)
-        buf_addf(tried, "  %s: Python %s has no shared library (libpython)\n", exe, version);
-    free(ans);
-    return ok;
-}
-
-static int read_hint(const char *resources, char *exe, size_t en, char *lib, size_t ln,
-                     char *home, size_t hn) {
-    char path[4200];
-    snprintf(path, sizeof path, "%s/pmlm_python.txt", resources);
-    FILE *f = fopen(path, "r");
-    if (!f) return 0;
-    char line[1200];
-    exe[0] = lib[0] = home[0] = 0;
-    while (fgets(line, sizeof line, f)) {
-        line[strcspn(line, "\r\n")] = 0;
-        if (strncmp(line, "executable=", 11) == 0) snprintf(exe, en, "%s", line + 11);
-        if (strncmp(line, "libpython=", 10) == 0) snprintf(lib, ln, "%s", line + 10);
-        if (strncmp(line, "home=", 5) == 0) snprintf(home, hn, "%s", line + 5);
-    }
-    fclose(f);
-    return 1;
-}
-
-static int find_on_path(const char *name, char *out, size_t n) {
-#ifdef _WIN32
-    (void)name; (void)out; (void)n;
-    return 0;
-#else
-    const char *path = getenv("PATH");
-    char def[1024];
-    if (!path || !*path) {
-        size_t k = confstr(_CS_PATH, def, sizeof def);
-        path = k > 0 && k <= sizeof def ? def : "/usr/bin:/bin";
-    }
-    const char *p = path;
-    while (*p) {
-        const char *e = strchr(p, ':');
-        size_t len = e ? (size_t)(e - p) : strlen(p);
-        if (len > 0) {
-            snprintf(out, n, "%.*s/%s", (int)len, p, name);
-            if (access(out, X_OK) == 0) return 1;
-        }
-        p += len + (e ? 1 : 0);
-        if (!e) break;
-    }
-    return 0;
-#endif
-}
-
-/* Fill P from the first Python found (see the top of this file); 0 and *tried if none. */
-static int find_python(const char *resources, Buf *tried) {
-#ifndef _WIN32
-    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized")) {
-        if (bind_api(RTLD_DEFAULT, tried, "the interpreter in this process")) {
-            snprintf(g_python_from, sizeof g_python_from, "the interpreter in this process");
-            return 1;
-        }
-    }
-    buf_add(tried, "  no Python in this process\n");
-#else
-    static const char *dlls[] = {"python3.dll", "python314.dll", "python313.dll",
-                                 "python312.dll", "python311.dll", "python310.dll"};
-    for (size_t i = 0; i < sizeof dlls / sizeof *dlls; ++i) {
-        HMODULE h = GetModuleHandleA(dlls[i]);
-        if (h && bind_api(h, tried, dlls[i])) {
-            snprintf(g_python_from, sizeof g_python_from, "the interpreter in this process");
-            return 1;
-        }
-    }
-    buf_add(tried, "  no Python in this process\n");
-#endif
-    const char *env = getenv("PMLM_LIBPYTHON");
-    if (env && *env) {
-        if (try_lib(env, getenv("PYTHONHOME"), "PMLM_LIBPYTHON", tried)) return 1;
-    } else {
-        buf_add(tried, "  PMLM_LIBPYTHON: not set\n");
-    }
-    env = getenv("PMLM_PYTHON");
-    if (env && *env) {
-        if (try_interpreter(env, "PMLM_PYTHON", tried)) return 1;
-    } else {
-        buf_add(tried, "  PMLM_PYTHON: not set\n");
-    }
-    char exe[1200], lib[1200], home[1200];
-    if (resources && read_hint(resources, exe, sizeof exe, lib, sizeof lib, home, sizeof home)) {
-        if (lib[0] && file_exists(lib)) {
-            if (try_lib(lib, home, "the interpreter the FMU was built with", tried)) return 1;
-        } else if (exe[0]) {
-            buf_addf(tried, "  %s (the FMU was built with it): not on this machine\n",
-                     lib[0] ? lib : exe);
-        }
-    }
-    static const char *names[] = {"python3", "python"};
-    for (size_t i = 0; i < sizeof names / sizeof *names; ++i) {
-        char found[4200];
-        if (find_on_path(names[i], found, sizeof found)) {
-            if (try_interpreter(found, "PATH:", tried)) return 1;
-        } else {
-            buf_addf(tried, "  %s: not on PATH\n", names[i]);
-        }
-    }
-#ifndef _WIN32
-    static const char *sonames[] = {"libpython3.14.so.1.0", "libpython3.13.so.1.0",
-                                    "libpython3.12.so.1.0", "libpython3.11.so.1.0",
-                                    "libpython3.10.so.1.0", "libpython3.so"};
-    for (size_t i = 0; i < sizeof sonames / sizeof *sonames; ++i) {
-        Lib h = dlopen(sonames[i], RTLD_NOW | RTLD_GLOBAL);
-        if (!h) continue;
-        if (try_lib(sonames[i], getenv("PYTHONHOME"), "the loader's search path", tried))
-            return 1;
-    }
-    buf_add(tried, "  libpython3.1x.so.1.0 on the loader's search path: none\n");
-#endif
-    return 0;
-}
-
-/* Run the adapter source once; keep its Instance class. GIL held. */
-static int load_adapter(Buf *err) {
-    PyObject *builtins = P.PyImport_ImportModule("builtins");
-    PyObject *exec = builtins ? P.PyObject_GetAttrString(builtins, "exec") : NULL;
-    PyObject *ns = P.PyDict_New();
-    PyObject *src = P.PyUnicode_FromString(ADAPTER);
-    PyObject *args = P.PyTuple_New(2);
-    PyObject *r = NULL;
-    if (exec && ns && src && args) {
-        P.PyTuple_SetItem(args, 0, src);
-        src = NULL;
-        P.Py_IncRef(ns);
-        P.PyTuple_SetItem(args, 1, ns);
-        r = P.PyObject_CallObject(exec, args);
-    }
-    if (r) {
-        g_instance_class = P.PyDict_GetItemString(ns, "Instance");
-        if (g_instance_class) P.Py_IncRef(g_instance_class);
-        g_log_queue = P.PyUnicode_InternFromString("log_queue");
-    }
-    if (!g_instance_class || !g_log_queue)
-        buf_add(err, "the wrapper's Python adapter failed to load");
-    if (P.PyErr_Occurred()) P.PyErr_Clear();
-    if (r) P.Py_DecRef(r);
-    if (src) P.Py_DecRef(src);
-    if (args) P.Py_DecRef(args);
-    if (ns) P.Py_DecRef(ns);
-    if (exec) P.Py_DecRef(exec);
-    if (builtins) P.Py_DecRef(builtins);
-    return g_instance_class && g_log_queue;
-}
-
-/* Make sure Python is found, initialised and the adapter loaded (once per process). */
-static int ensure_python(const char *resources, Buf *err) {
-#ifdef _WIN32
-    InitOnceExecuteOnce(&g_once, init_lock, NULL, NULL);
-#endif
-    lock();
-    if (g_python_ready) {
-        unlock();
-        return 1;
-    }
-    Buf tried = {0};
-    if (!find_python(resources, &tried)) {
-        buf_add(err, "no Python 3.10+ with a shared library found. Tried, in this order:\n");
-        buf_add(err, tried.s ? tried.s : "");
-        buf_add(err, "Set PMLM_PYTHON to a Python 3.10+ interpreter built with a shared "
-                     "library (or PMLM_LIBPYTHON to its libpython3.X.so.1.0 / python3.dll), "
-                     "or put such a python3 on PATH (Debian/Ubuntu: apt install python3 "
-                     "libpython3-dev). No Python package needs to be installed in it.");
-        free(tried.s);
-        unlock();
-        return 0;
-    }
-    free(tried.s);
-    if (!P.Py_IsInitialized()) {
-        if (g_home && P.Py_SetPythonHome) P.Py_SetPythonHome(g_home);
-        P.Py_InitializeEx(0);
-        if (!P.Py_IsInitialized()) {
-            buf_addf(err, "Python (%s) failed to initialise", g_python_from);
-            unlock();
-            return 0;
-        }
-        P.PyEval_SaveThread(); /* release the GIL: every call takes it with GILState */
-    }
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    int ok = load_adapter(err);
-    P.PyGILState_Release(gs);
-    if (!ok) buf_addf(err, " (Python: %s)", g_python_from);
-    g_python_ready = ok;
-    unlock();
-    return ok;
-}
-
-/* ---- the instance ------------------------------------------------------------------ */
-
-/* The slave methods of the per-step calls, looked up once per slave object (the
- * derivative ones are optional: looked up again while missing). */
-enum { M_GET_REAL, M_SET_REAL, M_DO_STEP, M_SET_DER, M_GET_DER, N_HOT };
-static const char *const HOT[N_HOT] = {"get_real", "set_real", "do_step",
-                                       "set_real_input_derivatives",
-                                       "get_real_output_derivatives"};
-
-typedef struct {
-    char *name;
-    fmi2CallbackFunctions cb;
-    PyObject *inst;    /* adapter Instance */
-    PyObject *strings; /* the last fmi2GetString result (keeps the bytes alive) */
-    /* inst.slave and its bound HOT methods (new references; NULL: not looked up yet).
-     * Only fmi2Reset replaces inst.slave: it drops them (drop_slave). */
-    PyObject *slave;
-    PyObject *hot[N_HOT];
-    double last_successful_time;
-    int terminated;
-} Comp;
-
-/* inst.slave (borrowed from the cache), or NULL with the exception set. GIL held. */
-static PyObject *the_slave(Comp *c) {
-    if (!c->slave) c->slave = P.PyObject_GetAttrString(c->inst, "slave");
-    return c->slave;
-}
-
-/* The slave's method METHOD (a new reference), or NULL with the exception set. GIL held. */
-static PyObject *slave_method(Comp *c, const char *method) {
-    PyObject *slave = the_slave(c);
-    return slave ? P.PyObject_GetAttrString(slave, method) : NULL;
-}
-
-/* The slave's bound method HOT[m] (a new reference, cached), or NULL with the exception
- * set. GIL held. */
-static PyObject *hot_method(Comp *c, int m) {
-    if (!c->hot[m]) c->hot[m] = slave_method(c, HOT[m]);
-    if (c->hot[m]) P.Py_IncRef(c->hot[m]);
-    return c->hot[m];
-}
-
-static void drop_slave(Comp *c) {
-    for (int m = 0; m < N_HOT; ++m) {
-        if (c->hot[m]) P.Py_DecRef(c->hot[m]);
-        c->hot[m] = NULL;
-    }
-    if (c->slave) P.Py_DecRef(c->slave);
-    c->slave = NULL;
-}
-
-static const char *category_of(fmi2Status s) {
-    return s == fmi2Fatal ? "logStatusFatal" : s == fmi2Error ? "logStatusError" : "logAll";
-}
-
-static void log_error(Comp *c, fmi2Status s, const char *msg) {
-    log_to(&c->cb, c->name, s, category_of(s), msg);
-}
-
-/* Forward the slave's queued messages (already filtered by the adapter). GIL held. */
-static void forward_logs(Comp *c) {
-    /* the common case, nothing queued: no Python call */
-    PyObject *slave = the_slave(c);
-    PyObject *q = slave ? P.PyObject_GetAttr(slave, g_log_queue) : NULL;
-    Py_ssize_t queued = q ? P.PyObject_Size(q) : -1;
-    if (q) P.Py_DecRef(q);
-    if (queued == 0) return;
-    P.PyErr_Clear();
-    PyObject *fn = P.PyObject_GetAttrString(c->inst, "drain");
-    PyObject *msgs = fn ? P.PyObject_CallObject(fn, NULL) : NULL;
-    if (fn) P.Py_DecRef(fn);
-    if (!msgs) {
-        P.PyErr_Clear();
-        return;
-    }
-    Py_ssize_t n = P.PyTuple_Size(msgs);
-    for (Py_ssize_t i = 0; i < n; ++i) {
-        PyObject *m = P.PyTuple_GetItem(msgs, i);
-        PyObject *st = P.PyTuple_GetItem(m, 0), *cat = P.PyTuple_GetItem(m, 1),
-                 *text = P.PyTuple_GetItem(m, 2);
-        long status = P.PyLong_AsLong(st);
-        const char *cs = NULL;
-        if (cat && P.PyObject_IsTrue(cat) > 0) cs = P.PyBytes_AsString(cat);
-        P.PyErr_Clear();
-        const char *ts = P.PyBytes_AsString(text);
-        if (ts) log_to(&c->cb, c->name, (fmi2Status)status, cs, ts);
-        P.PyErr_Clear();
-    }
-    P.Py_DecRef(msgs);
-}
-
-/* The pending Python exception as text: "Python exception in WHAT: repr(value)".
- * Clears it. GIL held. */
-static void exception_text(const char *what, Buf *out) {
-    PyObject *type = NULL, *value = NULL, *tb = NULL;
-    P.PyErr_Fetch(&type, &value, &tb);
-    if (type) P.PyErr_NormalizeException(&type, &value, &tb); /* a C API error: its class */
-    buf_addf(out, "Python exception in %s: ", what);
-    if (value) {
-        PyObject *r = P.PyObject_Repr(value);
-        PyObject *b = r ? P.PyUnicode_AsUTF8String(r) : NULL;
-        const char *s = b ? P.PyBytes_AsString(b) : NULL;
-        buf_add(out, s ? s : "(unprintable exception)");
-        if (b) P.Py_DecRef(b);
-        if (r) P.Py_DecRef(r);
-    } else if (type) {
-        PyObject *r = P.PyObject_Repr(type);
-        PyObject *b = r ? P.PyUnicode_AsUTF8String(r) : NULL;
-        const char *s = b ? P.PyBytes_AsString(b) : NULL;
-        buf_add(out, s ? s : "exception without a value");
-        if (b) P.Py_DecRef(b);
-        if (r) P.Py_DecRef(r);
-    } else {
-        buf_add(out, "NULL result without an exception set");
-    }
-    P.PyErr_Clear();
-    if (type) P.Py_DecRef(type);
-    if (value) P.Py_DecRef(value);
-    if (tb) P.Py_DecRef(tb);
-}
-
-/* Log the pending Python exception of WHAT as fmi2Error ("Python exception in WHAT:
- * repr"), after the slave's own queued messages. Clears it. GIL held. */
-static void log_exception(Comp *c, const char *what) {
-    Buf msg = {0};
-    exception_text(what, &msg);
-    forward_logs(c);
-    log_error(c, fmi2Error, msg.s ? msg.s : "Python exception");
-    free(msg.s);
-}
-
-/* FN(*ARGS): ARGS a tuple (stolen; NULL: no arguments), FN a new reference (released;
- * NULL: its lookup failed, the exception is set). Returns the new result, or NULL after
- * log_exception. Forwards the slave's messages on success too. GIL held. */
-static PyObject *invoke(Comp *c, PyObject *fn, const char *what, PyObject *args) {
-    PyObject *r = fn ? P.PyObject_CallObject(fn, args) : NULL;
-    if (fn) P.Py_DecRef(fn);
-    if (args) P.Py_DecRef(args);
-    if (!r) {
-        log_exception(c, what);
-        return NULL;
-    }
-    forward_logs(c);
-    return r;
-}
-
-/* Call adapter method NAME with ARGS (see invoke). GIL held. */
-static PyObject *call(Comp *c, const char *name, const char *what, PyObject *args) {
-    return invoke(c, P.PyObject_GetAttrString(c->inst, name), what, args);
-}
-
-static PyObject *tuple_of(int n, ...) {
-    PyObject *t = P.PyTuple_New(n);
-    va_list ap;
-    va_start(ap, n);
-    for (int i = 0; i < n; ++i) P.PyTuple_SetItem(t, i, va_arg(ap, PyObject *));
-    va_end(ap);
-    return t;
-}
-
-static PyObject *bytes_of(const void *p, size_t n) {
-    return P.PyBytes_FromStringAndSize((const char *)p, (Py_ssize_t)n);
-}
-
-/* call(), returning fmi2OK or fmi2Error and dropping the result */
-static fmi2Status call_status(Comp *c, const char *name, const char *what, PyObject *args) {
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    PyObject *r = call(c, name, what, args);
-    if (r) P.Py_DecRef(r);
-    P.PyGILState_Release(gs);
-    return r ? fmi2OK : fmi2Error;
+static void comp_log(const Host *h, int status, const char *category, const char *message) {
+    const Comp *c = (const Comp *)h;
+    log_to(&c->cb, h->name, status, category, message);
 }
 
 #define COMP(x) Comp *c = (Comp *)(x); if (!c) return fmi2Error
+#define HOST(x) COMP(x); Host *h = &c->h
+/* for the Model Exchange / co-simulation functions: refused on the other kind */
+#define ME(x, fn) HOST(x); if (host_require_kind(h, KIND_ME, fn)) return fmi2Error
+#define CS(x, fn) HOST(x); if (host_require_kind(h, KIND_CS, fn)) return fmi2Error
 
 /* ---- FMI 2.0 functions ---------------------------------------------------------------- */
+
+/* the functions FMI 2.0 and 3.0 share: FreeInstance, SetDebugLogging, ExitInitializationMode,
+ * Terminate, the six FMU-state functions, and the Model Exchange state functions */
+#define FMI(name) fmi2##name
+#define Status fmi2Status
+#define Instance fmi2Component
+#define Boolean fmi2Boolean
+#define Real fmi2Real
+#define String fmi2String
+#define FMUState fmi2FMUstate
+#define Byte fmi2Byte
+#define GET_STATE fmi2GetFMUstate
+#define SET_STATE fmi2SetFMUstate
+#define FREE_STATE fmi2FreeFMUstate
+#define STATE_SIZE fmi2SerializedFMUstateSize
+#define SERIALIZE_STATE fmi2SerializeFMUstate
+#define DESERIALIZE_STATE fmi2DeSerializeFMUstate
+#define GET_DERIVATIVES fmi2GetDerivatives
+#include "pmlm_entries.h"
 
 EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
 EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
@@ -946,458 +144,126 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
                                      const fmi2CallbackFunctions *functions,
                                      fmi2Boolean visible, fmi2Boolean loggingOn) {
     (void)fmuGUID;
-    const char *name = instanceName ? instanceName : "";
-    if (fmuType != fmi2CoSimulation) {
-        log_to(functions, name, fmi2Error, "logStatusError",
-               "this FMU supports co-simulation only (fmi2CoSimulation)");
-        return NULL;
-    }
-    const char *why = NULL;
-    char *resources = resource_path(fmuResourceLocation, &why);
-    if (!resources) {
-        char msg[1400];
-        snprintf(msg, sizeof msg, "%s: '%s'", why,
-                 fmuResourceLocation ? fmuResourceLocation : "(null)");
-        log_to(functions, name, fmi2Error, "logStatusError", msg);
-        return NULL;
-    }
-    Buf err = {0};
-    if (!ensure_python(resources, &err)) {
-        log_to(functions, name, fmi2Error, "logStatusError", err.s ? err.s : "no Python");
-        free(err.s);
-        free(resources);
-        return NULL;
-    }
     Comp *c = (Comp *)calloc(1, sizeof *c);
-    if (!c) {
-        free(resources);
-        return NULL;
-    }
-    c->name = dup_str(name);
+    if (!c) return NULL;
+    c->h.log = comp_log;
+    c->h.kind = fmuType == fmi2ModelExchange ? KIND_ME : KIND_CS;
     if (functions) c->cb = *functions;
     c->last_successful_time = NAN;
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    /* bytes -> str with surrogateescape: any instance name or path decodes */
-    PyObject *args = tuple_of(3, P.PyUnicode_DecodeFSDefault(name),
-                              P.PyUnicode_DecodeFSDefault(resources),
-                              P.PyLong_FromLong(visible ? 1 : 0));
-    c->inst = P.PyObject_CallObject(g_instance_class, args);
-    P.Py_DecRef(args);
-    if (!c->inst) {
-        Buf msg = {0};
-        exception_text("[ctor] findClass / [initialize] PyObject_Call", &msg);
-        buf_addf(&msg, " (resources %s; Python %s)", resources, g_python_from);
-        log_error(c, fmi2Error, msg.s ? msg.s : "instantiation failed");
-        free(msg.s);
-        P.PyGILState_Release(gs);
-        free(c->name);
+    if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation) {
+        log_to(functions, instanceName ? instanceName : "", fmi2Error, "logStatusError",
+               "fmi2Instantiate: fmuType is neither fmi2ModelExchange nor fmi2CoSimulation");
         free(c);
-        free(resources);
         return NULL;
     }
-    PyObject *r = call(c, "set_logging", "fmi2SetDebugLogging",
-                       tuple_of(2, P.PyLong_FromLong(loggingOn ? 1 : 0), P.PyTuple_New(0)));
-    if (r) P.Py_DecRef(r);
-    P.PyGILState_Release(gs);
-    if (loggingOn) {
-        char msg[1500];
-        snprintf(msg, sizeof msg, "Python: %s", g_python_from);
-        log_to(&c->cb, c->name, fmi2OK, "logAll", msg);
+    if (!host_instantiate(&c->h, instanceName, "Fmi2Instance", fmuResourceLocation,
+                          "fmuResourceLocation", visible, loggingOn)) {
+        host_free(&c->h);
+        free(c);
+        return NULL;
     }
-    free(resources);
     return c;
-}
-
-EXPORT void fmi2FreeInstance(fmi2Component comp) {
-    Comp *c = (Comp *)comp;
-    if (!c) return;
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    if (c->strings) P.Py_DecRef(c->strings);
-    drop_slave(c);
-    if (c->inst) P.Py_DecRef(c->inst);
-    P.PyGILState_Release(gs);
-    free(c->name);
-    free(c);
-}
-
-EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn,
-                                      size_t nCategories, const fmi2String categories[]) {
-    COMP(comp);
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    PyObject *cats = P.PyTuple_New((Py_ssize_t)nCategories);
-    for (size_t i = 0; i < nCategories; ++i) {
-        const char *s = categories && categories[i] ? categories[i] : "";
-        P.PyTuple_SetItem(cats, (Py_ssize_t)i, bytes_of(s, strlen(s)));
-    }
-    PyObject *r = call(c, "set_logging", "fmi2SetDebugLogging",
-                       tuple_of(2, P.PyLong_FromLong(loggingOn ? 1 : 0), cats));
-    if (r) P.Py_DecRef(r);
-    P.PyGILState_Release(gs);
-    return r ? fmi2OK : fmi2Error;
 }
 
 EXPORT fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
                                       fmi2Real tolerance, fmi2Real startTime,
                                       fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
-    COMP(comp);
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    PyObject *args = tuple_of(5, P.PyLong_FromLong(toleranceDefined ? 1 : 0),
-                              P.PyFloat_FromDouble(tolerance), P.PyFloat_FromDouble(startTime),
-                              P.PyLong_FromLong(stopTimeDefined ? 1 : 0),
-                              P.PyFloat_FromDouble(stopTime));
-    PyObject *r = call(c, "setup", "[setupExperiment] PyObject_CallMethod", args);
-    if (r) P.Py_DecRef(r);
-    P.PyGILState_Release(gs);
-    return r ? fmi2OK : fmi2Error;
+    HOST(comp);
+    return (fmi2Status)host_experiment(h, toleranceDefined, tolerance, startTime,
+                                       stopTimeDefined, stopTime);
 }
 
 EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
-    COMP(comp);
-    return call_status(c, "enter", "[enterInitializationMode] PyObject_CallMethod", NULL);
-}
-
-EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
-    COMP(comp);
-    return call_status(c, "exit", "[exitInitializationMode] PyObject_CallMethod", NULL);
-}
-
-EXPORT fmi2Status fmi2Terminate(fmi2Component comp) {
-    COMP(comp);
-    return call_status(c, "terminate", "[terminate] PyObject_CallMethod", NULL);
+    HOST(comp);
+    return (fmi2Status)host_enter(h);
 }
 
 EXPORT fmi2Status fmi2Reset(fmi2Component comp) {
-    COMP(comp);
+    HOST(comp);
     c->last_successful_time = NAN;
     c->terminated = 0;
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    drop_slave(c); /* the adapter makes a new slave */
-    P.PyGILState_Release(gs);
-    return call_status(c, "reset", "[initialize] PyObject_Call", NULL);
+    return (fmi2Status)host_reset(h);
 }
 
-/* get: adapter(name)(vr bytes) -> bytes of n items of size sz */
-static fmi2Status get_values(Comp *c, const char *name, const char *what,
-                             const fmi2ValueReference vr[], size_t nvr, void *out, size_t sz) {
-    if (nvr == 0) return fmi2OK;
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    PyObject *r = call(c, name, what, tuple_of(1, bytes_of(vr, nvr * sizeof *vr)));
-    fmi2Status s = fmi2Error;
-    if (r) {
-        char *p = P.PyBytes_AsString(r);
-        if (p && (size_t)P.PyBytes_Size(r) == nvr * sz) {
-            memcpy(out, p, nvr * sz);
-            s = fmi2OK;
-        } else {
-            P.PyErr_Clear();
-            log_error(c, fmi2Error, "the slave returned a different number of values than "
-                                    "value references");
-        }
-        P.Py_DecRef(r);
-    }
-    P.PyGILState_Release(gs);
-    return s;
-}
-
-static fmi2Status set_values(Comp *c, const char *name, const char *what,
-                             const fmi2ValueReference vr[], size_t nvr, const void *in,
-                             size_t sz) {
-    if (nvr == 0) return fmi2OK;
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    PyObject *r = call(c, name, what,
-                       tuple_of(2, bytes_of(vr, nvr * sizeof *vr), bytes_of(in, nvr * sz)));
-    if (r) P.Py_DecRef(r);
-    P.PyGILState_Release(gs);
-    return r ? fmi2OK : fmi2Error;
-}
-
-/* The hot path (a master's per-step getReal/setReal): the slave's get_real/set_real
- * called directly with lists built here, as pythonfmu's wrapper does. GIL held. */
-static PyObject *vr_list(const fmi2ValueReference vr[], size_t nvr) {
-    PyObject *l = P.PyList_New((Py_ssize_t)nvr);
-    for (size_t i = 0; l && i < nvr; ++i)
-        P.PyList_SetItem(l, (Py_ssize_t)i, P.PyLong_FromUnsignedLong(vr[i]));
-    return l;
-}
-
-/* Call the slave's method HOT[m] with ARGS (see invoke). GIL held. */
-static PyObject *slave_call(Comp *c, int m, const char *what, PyObject *args) {
-    return invoke(c, hot_method(c, m), what, args);
-}
-
-/* A list of n Python floats / ints. GIL held. */
-static PyObject *float_list(const fmi2Real v[], size_t n) {
-    PyObject *l = P.PyList_New((Py_ssize_t)n);
-    for (size_t i = 0; l && i < n; ++i)
-        P.PyList_SetItem(l, (Py_ssize_t)i, P.PyFloat_FromDouble(v[i]));
-    return l;
-}
-
-static PyObject *int_list(const fmi2Integer v[], size_t n) {
-    PyObject *l = P.PyList_New((Py_ssize_t)n);
-    for (size_t i = 0; l && i < n; ++i)
-        P.PyList_SetItem(l, (Py_ssize_t)i, P.PyLong_FromLong(v[i]));
-    return l;
-}
-
-/* R (a new reference, released; NULL: the call failed and is logged), a sequence of nvr
- * numbers, into value[]. GIL held. */
-static fmi2Status real_values(Comp *c, PyObject *r, const char *what, size_t nvr,
-                              fmi2Real value[]) {
-    if (!r) return fmi2Error;
-    fmi2Status s = fmi2Error;
-    if (P.PyObject_Size(r) == (Py_ssize_t)nvr) {
-        s = fmi2OK;
-        for (size_t i = 0; i < nvr; ++i) {
-            PyObject *item = P.PySequence_GetItem(r, (Py_ssize_t)i);
-            value[i] = item ? P.PyFloat_AsDouble(item) : 0.0;
-            if (item) P.Py_DecRef(item);
-        }
-        if (P.PyErr_Occurred()) {
-            log_exception(c, what);
-            s = fmi2Error;
-        }
-    } else {
-        P.PyErr_Clear();
-        log_error(c, fmi2Error, "the slave returned a different number of values than "
-                                "value references");
-    }
-    P.Py_DecRef(r);
-    return s;
-}
+/* ---- values --------------------------------------------------------------------------- */
 
 EXPORT fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                               fmi2Real value[]) {
-    COMP(comp);
-    if (nvr == 0) return fmi2OK;
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    const char *what = "[getReal] PyObject_CallMethod";
-    fmi2Status s = real_values(c, slave_call(c, M_GET_REAL, what, tuple_of(1, vr_list(vr, nvr))),
-                               what, nvr, value);
-    P.PyGILState_Release(gs);
-    return s;
-}
-
-EXPORT fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[],
-                                 size_t nvr, fmi2Integer value[]) {
-    COMP(comp);
-    return get_values(c, "get_integer", "[getInteger] PyObject_CallMethod", vr, nvr, value,
-                      sizeof *value);
-}
-
-EXPORT fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[],
-                                 size_t nvr, fmi2Boolean value[]) {
-    COMP(comp);
-    return get_values(c, "get_boolean", "[getBoolean] PyObject_CallMethod", vr, nvr, value,
-                      sizeof *value);
-}
-
-EXPORT fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[],
-                                size_t nvr, fmi2String value[]) {
-    COMP(comp);
-    if (nvr == 0) return fmi2OK;
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    PyObject *r = call(c, "get_string", "[getString] PyObject_CallMethod",
-                       tuple_of(1, bytes_of(vr, nvr * sizeof *vr)));
-    fmi2Status s = fmi2Error;
-    if (r) {
-        if ((size_t)P.PyTuple_Size(r) == nvr) {
-            if (c->strings) P.Py_DecRef(c->strings);
-            c->strings = r; /* keeps the bytes alive until the next call */
-            for (size_t i = 0; i < nvr; ++i)
-                value[i] = P.PyBytes_AsString(P.PyTuple_GetItem(r, (Py_ssize_t)i));
-            s = fmi2OK;
-        } else {
-            P.PyErr_Clear();
-            P.Py_DecRef(r);
-            log_error(c, fmi2Error, "the slave returned a different number of strings than "
-                                    "value references");
-        }
-    }
-    P.PyGILState_Release(gs);
-    return s;
+    HOST(comp);
+    return (fmi2Status)host_get_float(h, M_GET_REAL, "[getReal] PyObject_CallMethod", vr, nvr,
+                                      value, nvr);
 }
 
 EXPORT fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                               const fmi2Real value[]) {
-    COMP(comp);
-    if (nvr == 0) return fmi2OK;
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    PyObject *r = slave_call(c, M_SET_REAL, "[setReal] PyObject_CallMethod",
-                             tuple_of(2, vr_list(vr, nvr), float_list(value, nvr)));
-    if (r) P.Py_DecRef(r);
-    P.PyGILState_Release(gs);
-    return r ? fmi2OK : fmi2Error;
+    HOST(comp);
+    return (fmi2Status)host_set_float(h, M_SET_REAL, "[setReal] PyObject_CallMethod", vr, nvr,
+                                      value, nvr);
+}
+
+EXPORT fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[],
+                                 size_t nvr, fmi2Integer value[]) {
+    HOST(comp);
+    return (fmi2Status)host_get_values(h, "get_integer", "[getInteger] PyObject_CallMethod",
+                                       vr, nvr, value, nvr, sizeof *value);
+}
+
+EXPORT fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[],
+                                 size_t nvr, fmi2Boolean value[]) {
+    HOST(comp);
+    return (fmi2Status)host_get_values(h, "get_boolean", "[getBoolean] PyObject_CallMethod",
+                                       vr, nvr, value, nvr, sizeof *value);
+}
+
+EXPORT fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[],
+                                size_t nvr, fmi2String value[]) {
+    HOST(comp);
+    return (fmi2Status)host_get_strings(h, vr, nvr, value, nvr);
 }
 
 EXPORT fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[],
                                  size_t nvr, const fmi2Integer value[]) {
-    COMP(comp);
-    return set_values(c, "set_integer", "[setInteger] PyObject_CallMethod", vr, nvr, value,
-                      sizeof *value);
+    HOST(comp);
+    return (fmi2Status)host_set_values(h, "set_integer", "[setInteger] PyObject_CallMethod",
+                                       vr, nvr, value, nvr, sizeof *value);
 }
 
 EXPORT fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[],
                                  size_t nvr, const fmi2Boolean value[]) {
-    COMP(comp);
-    return set_values(c, "set_boolean", "[setBoolean] PyObject_CallMethod", vr, nvr, value,
-                      sizeof *value);
+    HOST(comp);
+    return (fmi2Status)host_set_values(h, "set_boolean", "[setBoolean] PyObject_CallMethod",
+                                       vr, nvr, value, nvr, sizeof *value);
 }
 
 EXPORT fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[],
                                 size_t nvr, const fmi2String value[]) {
-    COMP(comp);
-    if (nvr == 0) return fmi2OK;
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    PyObject *vals = P.PyTuple_New((Py_ssize_t)nvr);
-    for (size_t i = 0; i < nvr; ++i) {
-        const char *s = value[i] ? value[i] : "";
-        P.PyTuple_SetItem(vals, (Py_ssize_t)i, bytes_of(s, strlen(s)));
-    }
-    PyObject *r = call(c, "set_string", "[setString] PyObject_CallMethod",
-                       tuple_of(2, bytes_of(vr, nvr * sizeof *vr), vals));
-    if (r) P.Py_DecRef(r);
-    P.PyGILState_Release(gs);
-    return r ? fmi2OK : fmi2Error;
+    HOST(comp);
+    return (fmi2Status)host_set_strings(h, vr, nvr, value, nvr);
 }
 
-/* An FMU state is the adapter's 1-tuple (a new reference) cast to fmi2FMUstate. */
-EXPORT fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *state) {
-    COMP(comp);
-    if (!state) return fmi2Error;
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    PyObject *r = call(c, "get_state", "[_get_fmu_state] PyObject_CallMethod", NULL);
-    if (r) {
-        if (*state) P.Py_DecRef((PyObject *)*state); /* update: replace the old one */
-        *state = (fmi2FMUstate)r;
-    }
-    P.PyGILState_Release(gs);
-    return r ? fmi2OK : fmi2Error;
-}
-
-EXPORT fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state) {
-    COMP(comp);
-    if (!state) {
-        log_error(c, fmi2Error, "fmi2SetFMUstate: the state is NULL");
-        return fmi2Error;
-    }
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    P.Py_IncRef((PyObject *)state);
-    PyObject *r = call(c, "set_state", "[_set_fmu_state] PyObject_CallMethod",
-                       tuple_of(1, (PyObject *)state));
-    if (r) P.Py_DecRef(r);
-    P.PyGILState_Release(gs);
-    return r ? fmi2OK : fmi2Error;
-}
-
-EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *state) {
-    COMP(comp);
-    if (!state || !*state) return fmi2OK;
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    P.Py_DecRef((PyObject *)*state);
-    P.PyGILState_Release(gs);
-    *state = NULL;
-    return fmi2OK;
-}
-
-static PyObject *state_bytes(Comp *c, fmi2FMUstate state, const char *what) {
-    P.Py_IncRef((PyObject *)state);
-    PyObject *r = call(c, "state_to_bytes", what, tuple_of(1, (PyObject *)state));
-    return r;
-}
-
-EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate state,
-                                             size_t *size) {
-    COMP(comp);
-    if (!state || !size) return fmi2Error;
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    PyObject *r = state_bytes(c, state, "[SerializedFMUstateSize] PyObject_CallMethod");
-    if (r) {
-        *size = (size_t)P.PyBytes_Size(r);
-        P.Py_DecRef(r);
-    }
-    P.PyGILState_Release(gs);
-    return r ? fmi2OK : fmi2Error;
-}
-
-EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate state,
-                                        fmi2Byte bytes[], size_t size) {
-    COMP(comp);
-    if (!state || (!bytes && size)) return fmi2Error;
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    PyObject *r = state_bytes(c, state, "[SerializeFMUstate] PyObject_CallMethod");
-    fmi2Status s = fmi2Error;
-    if (r) {
-        size_t n = (size_t)P.PyBytes_Size(r);
-        if (n == size) {
-            memcpy(bytes, P.PyBytes_AsString(r), n);
-            s = fmi2OK;
-        } else {
-            log_error(c, fmi2Error, "fmi2SerializeFMUstate: size differs from "
-                                    "fmi2SerializedFMUstateSize");
-        }
-        P.Py_DecRef(r);
-    }
-    P.PyGILState_Release(gs);
-    return s;
-}
-
-EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte bytes[],
-                                          size_t size, fmi2FMUstate *state) {
-    COMP(comp);
-    if (!state || (!bytes && size)) return fmi2Error;
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    PyObject *r = call(c, "state_from_bytes", "[DeSerializeFMUstate] PyObject_CallMethod",
-                       tuple_of(1, bytes_of(bytes, size)));
-    if (r) {
-        if (*state) P.Py_DecRef((PyObject *)*state);
-        *state = (fmi2FMUstate)r;
-    }
-    P.PyGILState_Release(gs);
-    return r ? fmi2OK : fmi2Error;
-}
-
-static fmi2Status unsupported(fmi2Component comp, const char *fn, fmi2Status s) {
-    COMP(comp);
-    char msg[200];
-    snprintf(msg, sizeof msg, "FMI function not supported: %s", fn);
-    log_to(&c->cb, c->name, s, category_of(s), msg);
-    return s;
-}
-
-EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[],
+EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference u[],
                                                size_t nu, const fmi2ValueReference z[],
                                                size_t nz, const fmi2Real dv[], fmi2Real dz[]) {
     (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz;
-    return unsupported(c, "fmi2GetDirectionalDerivative", fmi2Error);
+    HOST(comp);
+    return (fmi2Status)host_unsupported(h, "fmi2GetDirectionalDerivative");
 }
 
-/* The slave's optional method HOT[k] for the FMI function FN (a new reference), or NULL
- * after logging fmi2Error "not supported by this FMU" (a slave without it). GIL held. */
-static PyObject *optional_method(Comp *c, int k, const char *fn) {
-    PyObject *m = hot_method(c, k);
-    if (!m) {
-        P.PyErr_Clear();
-        char msg[300];
-        snprintf(msg, sizeof msg, "FMI function not supported by this FMU: %s (its slave "
-                 "class has no method %s)", fn, HOT[k]);
-        log_error(c, fmi2Error, msg);
-    }
-    return m;
-}
+/* ---- co-simulation ---------------------------------------------------------------------- */
 
 /* slave.set_real_input_derivatives(vrs, orders, values): the order-th time derivative of
  * each input over the next step (canInterpolateInputs). */
 EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[],
                                               size_t nvr, const fmi2Integer order[],
                                               const fmi2Real value[]) {
-    COMP(comp);
+    CS(comp, "fmi2SetRealInputDerivatives");
     PyGILState_STATE gs = P.PyGILState_Ensure();
-    PyObject *fn = optional_method(c, M_SET_DER, "fmi2SetRealInputDerivatives");
+    PyObject *fn = host_optional_method(h, M_SET_REAL_DER, "fmi2SetRealInputDerivatives");
     PyObject *r = NULL;
     if (fn)
-        r = invoke(c, fn, "[setRealInputDerivatives] PyObject_CallMethod",
-                   tuple_of(3, vr_list(vr, nvr), int_list(order, nvr), float_list(value, nvr)));
+        r = host_invoke(h, fn, "[setRealInputDerivatives] PyObject_CallMethod",
+                        host_tuple(3, host_vr_list(vr, nvr), host_int_list(order, nvr),
+                                   host_float_list(value, nvr)));
     if (r) P.Py_DecRef(r);
     P.PyGILState_Release(gs);
     return r ? fmi2OK : fmi2Error;
@@ -1408,28 +274,21 @@ EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2Valu
 EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueReference vr[],
                                                size_t nvr, const fmi2Integer order[],
                                                fmi2Real value[]) {
-    COMP(comp);
-    PyGILState_STATE gs = P.PyGILState_Ensure();
-    const char *what = "[getRealOutputDerivatives] PyObject_CallMethod";
-    PyObject *fn = optional_method(c, M_GET_DER, "fmi2GetRealOutputDerivatives");
-    fmi2Status s = fmi2Error;
-    if (fn)
-        s = real_values(c, invoke(c, fn, what, tuple_of(2, vr_list(vr, nvr),
-                                                          int_list(order, nvr))),
-                        what, nvr, value);
-    P.PyGILState_Release(gs);
-    return s;
+    CS(comp, "fmi2GetRealOutputDerivatives");
+    return (fmi2Status)host_output_derivatives(h, M_GET_REAL_DER, "fmi2GetRealOutputDerivatives",
+                                               vr, nvr, order, value, nvr);
 }
 
+/* slave.do_step(t, h): False is fmi2Discard with fmi2Terminated true */
 EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
                              fmi2Real communicationStepSize,
                              fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    COMP(comp);
+    CS(comp, "fmi2DoStep");
     PyGILState_STATE gs = P.PyGILState_Ensure();
-    PyObject *r = slave_call(c, M_DO_STEP, "[doStep] PyObject_CallMethod",
-                             tuple_of(2, P.PyFloat_FromDouble(currentCommunicationPoint),
-                                      P.PyFloat_FromDouble(communicationStepSize)));
+    PyObject *r = host_slave_call(h, M_DO_STEP, "[doStep] PyObject_CallMethod",
+                                  host_tuple(2, P.PyFloat_FromDouble(currentCommunicationPoint),
+                                             P.PyFloat_FromDouble(communicationStepSize)));
     fmi2Status s = fmi2Error;
     if (r) {
         if (P.PyObject_IsTrue(r) > 0) {
@@ -1446,44 +305,82 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPo
     return s;
 }
 
-EXPORT fmi2Status fmi2CancelStep(fmi2Component c) {
-    return unsupported(c, "fmi2CancelStep", fmi2Error);
+EXPORT fmi2Status fmi2CancelStep(fmi2Component comp) {
+    HOST(comp);
+    return (fmi2Status)host_unsupported(h, "fmi2CancelStep");
 }
 
-EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+EXPORT fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status *value) {
     (void)s; (void)value;
-    return unsupported(c, "fmi2GetStatus", fmi2Error);
+    HOST(comp);
+    return (fmi2Status)host_unsupported(h, "fmi2GetStatus");
+}
+
+/* The other status kinds: fmi2Discard after a message (FMI 2.0: not available). */
+static fmi2Status no_status(Host *h, const char *fn) {
+    host_unsupported(h, fn);
+    return fmi2Discard;
 }
 
 EXPORT fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s,
                                     fmi2Real *value) {
-    COMP(comp);
+    HOST(comp);
     if (s == fmi2LastSuccessfulTime && value) {
         *value = c->last_successful_time;
         return fmi2OK;
     }
-    return unsupported(comp, "fmi2GetRealStatus (other than fmi2LastSuccessfulTime)",
-                       fmi2Discard);
+    return no_status(h, "fmi2GetRealStatus (other than fmi2LastSuccessfulTime)");
 }
 
-EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s,
+EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind s,
                                        fmi2Integer *value) {
     (void)s; (void)value;
-    return unsupported(c, "fmi2GetIntegerStatus", fmi2Discard);
+    HOST(comp);
+    return no_status(h, "fmi2GetIntegerStatus");
 }
 
 EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s,
                                        fmi2Boolean *value) {
-    COMP(comp);
+    HOST(comp);
     if (s == fmi2Terminated && value) {
         *value = c->terminated ? fmi2True : fmi2False;
         return fmi2OK;
     }
-    return unsupported(comp, "fmi2GetBooleanStatus (other than fmi2Terminated)", fmi2Discard);
+    return no_status(h, "fmi2GetBooleanStatus (other than fmi2Terminated)");
 }
 
-EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s,
+EXPORT fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s,
                                       fmi2String *value) {
     (void)s; (void)value;
-    return unsupported(c, "fmi2GetStringStatus", fmi2Discard);
+    HOST(comp);
+    return no_status(h, "fmi2GetStringStatus");
 }
+
+/* ---- Model Exchange --------------------------------------------------------------------- */
+
+/* slave.update_discrete_states() -> fmi2EventInfo */
+EXPORT fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info) {
+    ME(comp, "fmi2NewDiscreteStates");
+    int f[5];
+    double next;
+    int s = host_update(h, f, &next);
+    if (info) {
+        info->newDiscreteStatesNeeded = f[0];
+        info->terminateSimulation = f[1];
+        info->nominalsOfContinuousStatesChanged = f[2];
+        info->valuesOfContinuousStatesChanged = f[3];
+        info->nextEventTimeDefined = f[4];
+        info->nextEventTime = next;
+    }
+    return (fmi2Status)s;
+}
+
+EXPORT fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp,
+                                              fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                              fmi2Boolean *enterEventMode,
+                                              fmi2Boolean *terminateSimulation) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    ME(comp, "fmi2CompletedIntegratorStep");
+    return (fmi2Status)host_completed_step(h, enterEventMode, terminateSimulation);
+}
+
