@@ -292,6 +292,37 @@ def test_without_any_python_instantiate_fails_and_says_what_to_set(odd):
     assert "Set PMLM_PYTHON to a Python 3.10+ interpreter" in p.stderr
 
 
+_OLD_LIBPYTHON = r"""
+#include <stdlib.h>
+const char *Py_GetVersion(void) { return VERSION; }
+/* a real libpython has these too: the binary must not call them for an old one */
+int Py_IsInitialized(void) { abort(); }
+void Py_InitializeEx(int i) { (void)i; abort(); }
+"""
+
+
+@pytest.mark.parametrize("version", ["2.7.18 (default, Apr 20 2020) [GCC 9.3.0]",
+                                     "3.6.15 (default, Dec 21 2026) [GCC 12.2.0]"])
+def test_an_old_libpython_is_refused_with_a_message(odd, version, tmp_path):
+    """PMLM_LIBPYTHON naming a Python 2.7 library (it crashed the process: its symbols made
+    global) or 3.6 (a SyntaxError in the adapter): its Py_GetVersion is read before
+    anything else of it is used, and instantiation fails saying which library and that 3.10
+    or newer is needed. The stand-in library aborts if anything else of it is called."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler (cc) available")
+    src = tmp_path / "old.c"
+    src.write_text(_OLD_LIBPYTHON.replace("VERSION", json.dumps(version)))
+    lib = tmp_path / f"libpython{version[:3]}.so.1.0"
+    subprocess.run([cc, "-shared", "-fPIC", "-o", str(lib), str(src)], check=True, timeout=60)
+    p = subprocess.run(host_cmd(odd, "PMLMPlant", "uri"), capture_output=True, text=True,
+                       timeout=120, env={"PMLM_LIBPYTHON": str(lib)})
+    assert p.returncode == 5, (p.returncode, p.stderr)
+    line = next(ln for ln in p.stderr.splitlines() if "logStatusError" in ln)
+    assert (f"refused: {lib} (PMLM_LIBPYTHON): Python {version[:3]}; 3.10 or newer is "
+            "needed. Set PMLM_LIBPYTHON or PMLM_PYTHON to a Python 3.10 or newer") in line, line
+
+
 _LOGGER_SLAVE = """
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
 from pythonfmu.enums import Fmi2Status
