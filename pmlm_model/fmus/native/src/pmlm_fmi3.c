@@ -83,6 +83,8 @@ static void comp_log(const Host *h, int status, const char *category, const char
 }
 
 #define HOST(x) Comp *c = (Comp *)(x); if (!c) return fmi3Error; Host *h = &c->h
+/* a co-simulation function: refused on a Model Exchange instance (as in pmlm_fmi2.c) */
+#define CS(x, fn) HOST(x); if (host_require_kind(h, KIND_CS, fn)) return fmi3Error
 #define ME(x, fn) HOST(x); if (host_require_kind(h, KIND_ME, fn)) return fmi3Error
 
 /* The logged fmi3Error of an FMI function this FMU does not serve. */
@@ -203,7 +205,8 @@ EXPORT fmi3Status fmi3ExitConfigurationMode(fmi3Instance c) {
 }
 
 EXPORT fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
-    return instance ? fmi3OK : fmi3Error;
+    CS(instance, "fmi3EnterStepMode");
+    return fmi3OK;
 }
 
 /* ---- values ------------------------------------------------------------------------ */
@@ -342,7 +345,7 @@ EXPORT fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueRefere
 EXPORT fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[],
                                            size_t nvr, const fmi3Int32 order[],
                                            fmi3Float64 values[], size_t nValues) {
-    HOST(instance);
+    CS(instance, "fmi3GetOutputDerivatives");
     return (fmi3Status)host_output_derivatives(h, M_GET_OUT_DER, "fmi3GetOutputDerivatives", vr,
                                                nvr, order, values, nValues);
 }
@@ -357,7 +360,7 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunica
                              fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                              fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    HOST(instance);
+    CS(instance, "fmi3DoStep");
     PyGILState_STATE gs = P.PyGILState_Ensure();
     PyObject *r = host_call_result(h, "step", "[doStep] PyObject_CallMethod",
                                    host_tuple(2, P.PyFloat_FromDouble(currentCommunicationPoint),

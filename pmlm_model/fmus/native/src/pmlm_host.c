@@ -469,7 +469,9 @@ static int find_python(const char *resources, Buf *tried) {
                                  "python312.dll", "python311.dll", "python310.dll"};
     for (size_t i = 0; i < sizeof dlls / sizeof *dlls; ++i) {
         HMODULE h = GetModuleHandleA(dlls[i]);
-        if (h && bind_api(h, tried, dlls[i])) {
+        int v = h ? check_version(h, dlls[i], tried) : 0;
+        if (v < 0) return v;
+        if (v && bind_api(h, tried, dlls[i])) {
             snprintf(g_python_from, sizeof g_python_from, "the interpreter in this process");
             return 1;
         }
