@@ -129,3 +129,18 @@ def test_a_model_exchange_call_on_a_co_simulation_instance(apis, fmi):
         assert api.last_error() == f"fmi{fmi}SetTime: not a function of a co-simulation instance"
     finally:
         api.free(c)
+
+
+def test_fmi2_status_queries_it_cannot_answer_are_discard(apis):
+    """FMI 2.0: fmi2GetIntegerStatus and the other kinds have no value here: fmi2Discard,
+    with the message logged at that status."""
+    api = apis["2"]
+    c = api.instantiate("cs")
+    assert c is not None, api.seen
+    try:
+        value = ctypes.c_int(7)
+        assert api.lib.fmi2GetIntegerStatus(c, 0, ctypes.byref(value)) == 2
+        assert api.seen[-1] == (2, "FMI function not supported by this FMU: "
+                                   "fmi2GetIntegerStatus") and value.value == 7
+    finally:
+        api.free(c)

@@ -318,8 +318,7 @@ EXPORT fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2
 
 /* The other status kinds: fmi2Discard after a message (FMI 2.0: not available). */
 static fmi2Status no_status(Host *h, const char *fn) {
-    host_unsupported(h, fn);
-    return fmi2Discard;
+    return (fmi2Status)host_refuse(h, H_DISCARD, fn);
 }
 
 EXPORT fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s,

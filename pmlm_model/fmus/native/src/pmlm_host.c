@@ -694,12 +694,14 @@ void host_log_error(const Host *h, int status, const char *msg) {
     h->log(h, status, category_of(status), msg);
 }
 
-int host_unsupported(const Host *h, const char *fn) {
+int host_refuse(const Host *h, int status, const char *fn) {
     char msg[300];
     snprintf(msg, sizeof msg, "FMI function not supported by this FMU: %s", fn);
-    host_log_error(h, H_ERROR, msg);
-    return H_ERROR;
+    host_log_error(h, status, msg);
+    return status;
 }
+
+int host_unsupported(const Host *h, const char *fn) { return host_refuse(h, H_ERROR, fn); }
 
 int host_require_kind(const Host *h, int kind, const char *fn) {
     if (h->kind == kind) return H_OK;

@@ -113,8 +113,10 @@ int host_instantiate(Host *h, const char *name, const char *adapter_class,
 void host_free(Host *h);
 
 void host_log_error(const Host *h, int status, const char *msg);
-/* The logged H_ERROR "FMI function not supported by this FMU: FN". */
+/* The logged H_ERROR "FMI function not supported by this FMU: FN"; host_refuse: the same
+ * message and result with another STATUS (FMI 2.0's status queries: fmi2Discard). */
 int host_unsupported(const Host *h, const char *fn);
+int host_refuse(const Host *h, int status, const char *fn);
 /* H_ERROR after logging, unless H is an instance of KIND (then H_OK). */
 int host_require_kind(const Host *h, int kind, const char *fn);
 
