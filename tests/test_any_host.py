@@ -323,6 +323,18 @@ def test_an_old_libpython_is_refused_with_a_message(odd, version, tmp_path):
             "needed. Set PMLM_LIBPYTHON or PMLM_PYTHON to a Python 3.10 or newer") in line, line
 
 
+def test_an_old_interpreter_named_by_pmlm_python_is_refused(odd, tmp_path):
+    """PMLM_PYTHON naming an interpreter older than 3.10 (a stand-in that answers as
+    python_info.py does on Python 3.6): refused, saying so, not passed over."""
+    exe = tmp_path / "python3.6"
+    exe.write_text("#!/bin/sh\necho version=3.6\n")
+    exe.chmod(0o755)
+    p = subprocess.run(host_cmd(odd, "PMLMPlant", "uri"), capture_output=True, text=True,
+                       timeout=120, env={"PMLM_PYTHON": str(exe)})
+    assert p.returncode == 5, (p.returncode, p.stderr)
+    assert f"refused: {exe}: Python 3.6; 3.10 or newer is needed." in p.stderr, p.stderr
+
+
 _LOGGER_SLAVE = """
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
 from pythonfmu.enums import Fmi2Status
