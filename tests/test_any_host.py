@@ -292,6 +292,49 @@ def test_without_any_python_instantiate_fails_and_says_what_to_set(odd):
     assert "Set PMLM_PYTHON to a Python 3.10+ interpreter" in p.stderr
 
 
+_OLD_LIBPYTHON = r"""
+#include <stdlib.h>
+const char *Py_GetVersion(void) { return VERSION; }
+/* a real libpython has these too: the binary must not call them for an old one */
+int Py_IsInitialized(void) { abort(); }
+void Py_InitializeEx(int i) { (void)i; abort(); }
+"""
+
+
+@pytest.mark.parametrize("version", ["2.7.18 (default, Apr 20 2020) [GCC 9.3.0]",
+                                     "3.6.15 (default, Dec 21 2026) [GCC 12.2.0]"])
+def test_an_old_libpython_is_refused_with_a_message(odd, version, tmp_path):
+    """PMLM_LIBPYTHON naming a Python 2.7 library (it crashed the process: its symbols made
+    global) or 3.6 (a SyntaxError in the adapter): its Py_GetVersion is read before
+    anything else of it is used, and instantiation fails saying which library and that 3.10
+    or newer is needed. The stand-in library aborts if anything else of it is called."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler (cc) available")
+    src = tmp_path / "old.c"
+    src.write_text(_OLD_LIBPYTHON.replace("VERSION", json.dumps(version)))
+    lib = tmp_path / f"libpython{version[:3]}.so.1.0"
+    subprocess.run([cc, "-shared", "-fPIC", "-o", str(lib), str(src)], check=True, timeout=60)
+    p = subprocess.run(host_cmd(odd, "PMLMPlant", "uri"), capture_output=True, text=True,
+                       timeout=120, env={"PMLM_LIBPYTHON": str(lib)})
+    assert p.returncode == 5, (p.returncode, p.stderr)
+    line = next(ln for ln in p.stderr.splitlines() if "logStatusError" in ln)
+    assert (f"refused: {lib} (PMLM_LIBPYTHON): Python {version[:3]}; 3.10 or newer is "
+            "needed. Set PMLM_LIBPYTHON or PMLM_PYTHON to a Python 3.10 or newer") in line, line
+
+
+def test_an_old_interpreter_named_by_pmlm_python_is_refused(odd, tmp_path):
+    """PMLM_PYTHON naming an interpreter older than 3.10 (a stand-in that answers as
+    python_info.py does on Python 3.6): refused, saying so, not passed over."""
+    exe = tmp_path / "python3.6"
+    exe.write_text("#!/bin/sh\necho version=3.6\n")
+    exe.chmod(0o755)
+    p = subprocess.run(host_cmd(odd, "PMLMPlant", "uri"), capture_output=True, text=True,
+                       timeout=120, env={"PMLM_PYTHON": str(exe)})
+    assert p.returncode == 5, (p.returncode, p.stderr)
+    assert f"refused: {exe}: Python 3.6; 3.10 or newer is needed." in p.stderr, p.stderr
+
+
 _LOGGER_SLAVE = """
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
 from pythonfmu.enums import Fmi2Status
@@ -374,7 +417,7 @@ def test_shipped_binary_needs_glibc_2_17_and_no_cpp_runtime(fmus):
     assert facts["needed"] and set(facts["needed"]) <= bw.ALLOWED_NEEDED
     assert bw._version_key(facts["glibc_max"]) <= (2, 17)
     assert facts["other_versions"] == [] and facts["undefined_python"] == []
-    assert facts["exported_fmi2"] == 34
+    assert facts["exported_fmi2"] == 44  # 34 co-simulation and common, 10 Model Exchange
     table = subprocess.run(["objdump", "-T", str(shipped)], capture_output=True, text=True,
                            check=True).stdout
     assert "GLIBCXX" not in table and "libstdc++" not in str(facts["needed"])
@@ -391,4 +434,9 @@ def test_rebuild_is_byte_identical():
                         "--check"], capture_output=True, text=True, timeout=600, cwd=REPO)
     assert p.returncode == 0 and "identical" in p.stdout, p.stdout + p.stderr
     info = json.loads(bw.MANIFEST.read_text())
-    assert info["binaries"]["linux64/pmlm_fmi2.so"]["source_sha256"] == bw._sha256(bw.SOURCE)
+    assert info["binaries"]["linux64/pmlm_fmi2.so"]["source_sha256"] == bw.source_digest("fmi2")
+    assert info["fmi3"]["binaries"]["x86_64-linux/pmlm_fmi3.so"]["source_sha256"] == \
+        bw.source_digest("fmi3")
+    # the digest covers the shared host and the embedded Python, not only the entry points
+    assert {"pmlm_host.c", "pmlm_host.h", "pmlm_entries.h", "adapter.py", "python_info.py"} <= {
+        Path(f).name for f in info["sources"]}
