@@ -156,7 +156,8 @@ def test_a_scenario_name_must_be_printable(name, tmp_path, capsys) -> None:
     p.write_text(text, encoding="utf-8")
     rc = main(["run", str(p), "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
-    assert rc == 2 and "scenario.name: expected a name of 1 to 200 printable characters" in err
+    assert rc == 2 and ("scenario.name: expected a plain file name: 1 to 100 bytes (UTF-8) "
+                        "of printable characters") in err, err
     assert "\x1b" not in err and "\x07" not in err  # shown escaped, never raw
     assert not (tmp_path / "o").exists()
 
@@ -311,3 +312,61 @@ def test_a_fifo_or_device_by_name_never_blocks(tmp_path) -> None:
                            env=env, capture_output=True, text=True, timeout=60)
         assert p.returncode == 2, (args, p.stderr)
         assert "expected a regular file, got 'a " in p.stderr, (args, p.stderr)
+
+
+#: Integer and Enumeration values outside what the FMU declares (or beyond fmi2Integer,
+#: which ctypes would truncate to its low 32 bits: 2**32 arrived as 0, a step):
+#: label -> (plant parameters, trajectory kind, key, words)
+RANGE_CASES = {
+    "kind 2**32": ("", "4294967296", "fmus.trajectory.parameters.kind",
+                   'one of "step" (0), "sine" (1), "smooth_step" (2), got 4294967296'),
+    "kind -2**32 + 2": ("", "-4294967294", "fmus.trajectory.parameters.kind", "one of"),
+    "integrator 2**32 + 1": ("parameters = { integrator = 4294967297 }", "2",
+                             "fmus.plant.parameters.integrator",
+                             "an integer from 0 to 1, got 4294967297"),
+    "integrator -1": ("parameters = { integrator = -1 }", "2",
+                      "fmus.plant.parameters.integrator", "an integer from 0 to 1"),
+    "a mass beyond the float range": (f"parameters = {{ m = 1{'0' * 400} }}", "2",
+                                      "fmus.plant.parameters.m", "a finite number"),
+    "an integer of 5000 digits": (f"parameters = {{ m = 1{'0' * 5000} }}", "2", "toml",
+                                  "numbers Python can read"),
+}
+
+
+@pytest.mark.parametrize("label", list(RANGE_CASES))
+def test_an_integer_out_of_its_range_is_refused_at_load(label, tmp_path, capsys) -> None:
+    plant, kind, key, words = RANGE_CASES[label]
+    p = Path(_file(tmp_path, plant))
+    p.write_text(p.read_text(encoding="utf-8").replace("kind = 2,", f"kind = {kind},"),
+                 encoding="utf-8")
+    rc = main(["run", str(p), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and f": {key}: expected" in err and words in err, (label, err)
+    assert err.count("\n") == 1 and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(("item", "words"), [
+    ("trajectory.kind=4294967296", 'one of "step" (0)'),
+    ("plant.integrator=4294967297", "an integer from 0 to 1, got 4294967297"),
+    ("disturbance.shape=4294967297", 'one of "rectangular" (0)'),
+    (f"plant.integrator=1{'0' * 5000}", "an integer from 0 to 1, got '1000"),
+    (f"plant.m=1{'0' * 400}", "a finite number"),
+])
+def test_the_same_with_set(item, words, tmp_path, capsys) -> None:
+    scenario = str(ROOT / "scenarios" / "paper_exp_sine_constrained.toml")
+    rc = main(["run", scenario, "--out", str(tmp_path / "o"), "--set", item])
+    err = capsys.readouterr().err
+    key = item.partition("=")[0]
+    assert rc == 2 and f"command line: --set {key}: expected" in err and words in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_integer_without_declared_bounds_is_an_fmi2_integer(monkeypatch) -> None:
+    """An Integer parameter that declares no min/max takes what fmi2Integer holds."""
+    import pmlm_model.interfaces as interfaces
+    from pmlm_model.cosim.scenario import INT32_RANGE, _integer_range
+
+    var = next(v for v in interfaces.variables("PMLMPlant") if v.name == "integrator")
+    monkeypatch.setattr(interfaces, "variables",
+                        lambda model: (var._replace(min=None, max=None),))
+    assert _integer_range("PMLMPlant", "integrator") == INT32_RANGE == (-2**31, 2**31 - 1)

@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
-import re
 import sys
 import tempfile
 from collections.abc import Callable, Sequence
@@ -18,7 +17,7 @@ from pathlib import Path
 from ..cosim.algorithms import ALGORITHM_NAMES, check_experiment, check_name
 from ..cosim.budget import DEFAULT_MAX_MEMORY
 from ..cosim.errors import ScenarioError
-from ..cosim.folder import OutputFolder
+from ..cosim.folder import OutputFolder, file_name
 from ..cosim.scenario import Scenario, load_scenario, resolve_scenario
 
 EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2
@@ -76,12 +75,6 @@ def overridden(sc: Scenario, args: argparse.Namespace) -> Scenario:
 def load_one(args: argparse.Namespace, overrides: bool = True) -> Scenario:
     args.scenarios = [args.scenario]
     return load_all(args, overrides)[0]
-
-
-def file_name(name: str) -> str:
-    """A scenario name as one safe path component (no separators, no '..')."""
-    safe = re.sub(r"[^A-Za-z0-9._+-]+", "_", name).strip("._")
-    return safe or "scenario"
 
 
 def out_dir(args: argparse.Namespace, name: str, n: int, suffix: str = "") -> Path:

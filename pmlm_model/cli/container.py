@@ -15,6 +15,7 @@ from .common import (
     add_fmu_dir,
     bad_input,
     error,
+    file_name,
     fmu_paths,
     writable_file,
 )
@@ -34,7 +35,7 @@ def is_our_container(path: Path) -> bool:
 def _target(args: argparse.Namespace, name: str) -> Path:
     """The FMU file to write (ScenarioError: a folder, an unwritable place, a file that
     is not a container FMU of ours without --force)."""
-    out = Path(args.output) if args.output else Path(f"{name}_closed_loop.fmu")
+    out = Path(args.output) if args.output else Path(f"{file_name(name)}_closed_loop.fmu")
     if out.is_symlink() or (out.exists() and not out.is_dir()):
         if not args.force and not is_our_container(out):
             raise ScenarioError("command line", "-o", "a new file or a container FMU pmlm "

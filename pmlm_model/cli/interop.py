@@ -13,6 +13,7 @@ from .common import (
     add_force,
     add_overrides,
     bad_input,
+    file_name,
     fmu_paths,
     load_one,
     own_file,
@@ -25,7 +26,7 @@ def _cmd_export_ssp(args: argparse.Namespace) -> int:
 
     try:
         sc = load_one(args)
-        args.output = own_file(args.output or f"{sc.name}.ssp", "--output", is_our_ssp,
+        args.output = own_file(args.output or f"{file_name(sc.name)}.ssp", "--output", is_our_ssp,
                                "an SSP archive", args.force)
         fmus = fmu_paths(args)
     except ScenarioError as exc:
@@ -60,7 +61,8 @@ def _cmd_interop(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("export-ssp", help="write the scenario as an SSP 1.0 archive")
     p.add_argument("scenario", metavar="SCENARIO")
-    p.add_argument("-o", "--output", default=None, help="archive (default <scenario>.ssp)")
+    p.add_argument("-o", "--output", default=None,
+                   help="archive (default <scenario>.ssp in the current folder)")
     p.add_argument("--connected-inputs-only", action="store_true",
                    help="no connectors for undriven inputs (for fmpy.ssp)")
     add_fmu_dir(p)

@@ -46,13 +46,25 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from .errors import ScenarioError
+from .validate import MAX_FILE_NAME
 
 __all__ = ["MARKER", "MARKER_FORMAT", "ForeignOutput", "OutputFolder", "OutputInUse",
-           "OutputWriteError", "foreign_entry", "replace_file"]
+           "OutputWriteError", "file_name", "foreign_entry", "replace_file"]
 
 #: The marker file of an output folder and the first line it holds.
 MARKER = ".pmlm-output"
 MARKER_FORMAT = "pmlm-model output folder, format 1"
+
+
+def file_name(name: str) -> str:
+    """A name (a scenario's) as the one path component pmlm writes it under, in every
+    command: letters, digits and ``._+-`` (any other run of characters becomes ``_``),
+    no leading or trailing ``.``/``_``, at most MAX_FILE_NAME characters; never empty,
+    a separator or ``..``. The guard where a folder and a name are joined: the name
+    stays inside that folder even if it did not come through the load checks
+    (validate.plain_name refuses a name that is a path)."""
+    safe = re.sub(r"[^A-Za-z0-9._+-]+", "_", name)[:MAX_FILE_NAME].strip("._")
+    return safe or "scenario"
 
 
 class ForeignOutput(ScenarioError):

@@ -69,7 +69,7 @@ from .combinations import (
 )
 from .errors import ScenarioError, did_you_mean
 from .textfile import read_toml
-from .validate import identifier, integer, number, only, printable, string, table, text
+from .validate import identifier, integer, number, only, plain_name, string, table, text
 
 
 @dataclass(frozen=True)
@@ -290,8 +290,24 @@ def _parse_value(text: str) -> Any:
     """A --set value: a TOML value (number, true/false, "string"), else a bare string."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
+    except ValueError:  # TOMLDecodeError, or an integer of more than 4300 digits
         return text
+
+
+#: The values an FMI 2.0 Integer (fmi2Integer, a C int) can hold: a larger one reaches
+#: the FMU truncated (ctypes keeps the low 32 bits).
+INT32_RANGE = (-(2**31), 2**31 - 1)
+
+
+def _integer_range(type_name: str, pname: str) -> tuple[int, int]:
+    """The values an Integer parameter may take: its declared min/max (the interface
+    table, which modelDescription.xml carries) within INT32_RANGE."""
+    from ..interfaces import variables
+
+    var = next(v for v in variables(type_name) if v.name == pname)
+    lo = INT32_RANGE[0] if var.min is None else max(INT32_RANGE[0], math.ceil(var.min))
+    hi = INT32_RANGE[1] if var.max is None else min(INT32_RANGE[1], math.floor(var.max))
+    return lo, hi
 
 
 def _enum_items(type_name: str, pname: str) -> tuple[str, ...]:
@@ -324,8 +340,9 @@ def _param(src: str, key: str, type_name: str, pname: str, value: Any) -> Any:
                 raise ScenarioError(src, key, "one of " + ", ".join(
                     f'"{n}" ({i})' for i, n in enumerate(items)), value, choices=items)
             return value_number
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(src, key, "an integer", value)
+        lo, hi = _integer_range(type_name, pname)
+        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+            raise ScenarioError(src, key, f"an integer from {lo} to {hi}", value)
         return value
     if want is str:  # the disturbance's start times: "7, 9, 11" or [7, 9, 11]
         if isinstance(value, list) and all(
@@ -378,7 +395,7 @@ def _parse_meta(src: str, data: dict[str, Any]) -> dict[str, str]:
     meta = table(src, "scenario", data.get("scenario", {}))
     only(src, "scenario", meta, ("name", "description", "paper_says", "known_issue"))
     for k, v in meta.items():
-        (printable if k == "name" else text)(src, f"scenario.{k}", v)
+        (plain_name if k == "name" else text)(src, f"scenario.{k}", v)
     return meta
 
 
@@ -587,7 +604,7 @@ def parse_scenario(data: dict[str, Any], source: str, name: str) -> Scenario:
                              "reference", "plots", "campaign"))
     meta = _parse_meta(source, data)
     if "name" not in meta:  # the name is the file's
-        printable(source, "scenario.name (from the file name)", name)
+        plain_name(source, "scenario.name (from the file name)", name)
     experiment = _parse_experiment(source, data)
     fmus = _parse_fmus(source, data)
     connections = _parse_connections(source, data, fmus)

@@ -72,6 +72,8 @@ def read_toml(path: str | Path, source: str, limit: int = MAX_BYTES) -> dict[str
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(source, "toml", f"valid TOML ({exc})") from None
+    except ValueError as exc:  # an integer of more digits than Python converts (4300)
+        raise ScenarioError(source, "toml", f"numbers Python can read ({exc})") from None
     except RecursionError:
         raise ScenarioError(source, "toml", "TOML nested less deep (arrays or inline tables "
                             "within each other beyond Python's recursion limit)") from None

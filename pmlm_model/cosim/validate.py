@@ -11,12 +11,20 @@ from .errors import ScenarioError
 
 
 def number(src: str, key: str, value: Any, positive: bool = False) -> float:
-    """A finite number (``positive``: > 0), as a float."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    """A finite number (``positive``: > 0), as a float (an integer beyond the float range,
+    ``1`` followed by 400 zeros, is not one)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not _finite(value):
         raise ScenarioError(src, key, "a finite number", value)
     if positive and not value > 0:
         raise ScenarioError(src, key, "a number > 0", value)
     return float(value)
+
+
+def _finite(value: float) -> bool:
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int too large for a float
+        return False
 
 
 def integer(src: str, key: str, value: Any, minimum: int) -> int:
@@ -47,17 +55,43 @@ def only(src: str, prefix: str, data: dict[str, Any], allowed: tuple[str, ...]) 
                                 k, choices=allowed)
 
 
-#: The longest scenario or instance name accepted.
+#: The longest instance name accepted.
 MAX_NAME = 200
+#: The longest scenario name accepted, in bytes of UTF-8: it becomes file and folder
+#: names with suffixes (``-reference``, ``.<name>.pmlm-lock``, ``_closed_loop_ref.csv``)
+#: on file systems that allow 255 bytes a name.
+MAX_FILE_NAME = 100
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+#: What a scenario name may be, as its error message says.
+PLAIN_NAME = (f"a plain file name: 1 to {MAX_FILE_NAME} bytes (UTF-8) of printable characters, "
+              "no '/', '\\' or '..', not starting with '.'")
 
 
-def printable(src: str, key: str, value: Any) -> str:
-    """A name of printable characters (no control characters: they reach a terminal raw
-    and make XML such as junit.xml unparsable), 1 to MAX_NAME long."""
+def name_problem(s: str) -> str | None:
+    """Why ``s`` cannot be a scenario name, or None. A name becomes one component of the
+    paths pmlm writes (``results/<name>``, ``<name>.ssp``...), so it is a plain file name
+    that cannot reach another folder; printable, as it reaches terminals and XML."""
+    if not s.strip():
+        return "it is empty"
+    bad = next((c for c in s if not c.isprintable()), None)  # NUL, controls, line breaks
+    if bad is not None:
+        return f"a control character {bad!r} at position {s.index(bad)}"
+    for part in ("/", "\\", ".."):
+        if part in s:
+            return f"it contains {part!r}"
+    if s.startswith("."):
+        return "it starts with '.'"
+    if len(s.encode("utf-8", "surrogatepass")) > MAX_FILE_NAME:
+        return f"it is {len(s.encode('utf-8', 'surrogatepass'))} bytes long"
+    return None
+
+
+def plain_name(src: str, key: str, value: Any) -> str:
+    """A scenario name: a plain file-name component (name_problem), never a path."""
     s = string(src, key, value)
-    if not (0 < len(s) <= MAX_NAME and s.isprintable() and s.strip()):
-        raise ScenarioError(src, key, f"a name of 1 to {MAX_NAME} printable characters", s)
+    why = name_problem(s)
+    if why is not None:
+        raise ScenarioError(src, key, f"{PLAIN_NAME} ({why})", s)
     return s
 
 

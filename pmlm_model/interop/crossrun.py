@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ..cosim.folder import file_name
 from ..cosim.scenario import Scenario
 
 #: What fmpy 0.3's ``simulate_ssp`` does not do, and what the adapter here does instead.
@@ -215,8 +216,9 @@ def interop(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
     _check_fixed(sc)
     with tempfile.TemporaryDirectory(prefix="pmlm-interop-") as tmp:
         folder = Path(work or tmp)
-        ssp = export_ssp(sc, fmu_paths, folder / f"{sc.name}.ssp")
-        ssp_fmpy = export_ssp(sc, fmu_paths, folder / f"{sc.name}-connected-inputs.ssp",
+        stem = file_name(sc.name)
+        ssp = export_ssp(sc, fmu_paths, folder / f"{stem}.ssp")
+        ssp_fmpy = export_ssp(sc, fmu_paths, folder / f"{stem}-connected-inputs.ssp",
                               unconnected_inputs=False)
         series = []
         for label, run in (("ours, jacobi", lambda: run_ours(sc, fmu_paths, "jacobi")),

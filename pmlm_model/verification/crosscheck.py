@@ -568,7 +568,7 @@ def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
     import contextlib
     import tempfile
 
-    from ..cosim.folder import OutputFolder
+    from ..cosim.folder import OutputFolder, file_name
     from ..fmus.builder import ensure_fmus
     from ..interop.container import build_container
 
@@ -576,7 +576,7 @@ def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
         resolve_scenario(scenario))
     if fmus is None:
         fmus = ensure_fmus()
-    name = f"{sc.name}_closed_loop"
+    name = f"{file_name(sc.name)}_closed_loop"
     models = [(Path(fmus[n]).stem, FMI_VERSION, FMI_TYPE) for n in _SINGLE]
     models.append((name, FMI_VERSION, FMI_TYPE))
     fmus3: dict[str, dict[str, Path]] = {}
