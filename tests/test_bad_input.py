@@ -177,10 +177,9 @@ def test_a_scenario_name_cannot_escape_the_results_folder(tmp_path, fmu_dir, cap
     work = tmp_path / "work" / "deep"
     work.mkdir(parents=True)
     monkeypatch.chdir(work)
-    assert main(["run", sc, "--fmu-dir", fmu_dir, "--quiet", "--no-plots"]) == 0
-    capsys.readouterr()
-    assert (work / "results" / "escaped" / "summary.json").exists()
-    assert not (tmp_path / "escaped").exists() and not (tmp_path / "work" / "escaped").exists()
+    assert main(["run", sc, "--fmu-dir", fmu_dir, "--quiet", "--no-plots"]) == 2
+    assert "scenario.name: expected a plain file name" in capsys.readouterr().err
+    assert not list(tmp_path.rglob("*escaped*"))  # every command: tests/test_names.py
 
 
 def test_huge_output_interval_is_one_sample_at_the_end(tmp_path, fmu_dir, capsys) -> None:

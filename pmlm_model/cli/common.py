@@ -17,10 +17,65 @@ from pathlib import Path
 from ..cosim.algorithms import ALGORITHM_NAMES, check_experiment, check_name
 from ..cosim.budget import DEFAULT_MAX_MEMORY
 from ..cosim.errors import ScenarioError
-from ..cosim.folder import OutputFolder, file_name
+from ..cosim.folder import (
+    DEEPEST_FILE,
+    TEMP_NAME_EXTRA,
+    OutputFolder,
+    file_name,
+    length_problem,
+)
 from ..cosim.scenario import Scenario, load_scenario, resolve_scenario
 
 EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2
+#: The reader of the output left (a closed pipe): 128 + SIGPIPE, as a shell reports a
+#: tool that SIGPIPE ended.
+EXIT_PIPE = 141
+
+
+class StdoutFailed(Exception):
+    """Writing the command's output to stdout failed (a closed pipe, a full disk): the
+    OSError is ``.error``. Not an OSError, so that no handler of a file's errors takes it
+    for one of its own."""
+
+    def __init__(self, error: OSError) -> None:
+        super().__init__(str(error))
+        self.error = error
+
+
+class GuardedStdout:
+    """sys.stdout while a command runs: the stream itself, except that an OSError from
+    writing it is a StdoutFailed (main() tells the reader that left from a full disk)."""
+
+    def __init__(self, stream: object) -> None:
+        self.stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self.stream.write(text)  # type: ignore[attr-defined]
+        except OSError as exc:
+            raise StdoutFailed(exc) from None
+
+    def flush(self) -> None:
+        try:
+            self.stream.flush()  # type: ignore[attr-defined]
+        except OSError as exc:
+            raise StdoutFailed(exc) from None
+
+    def write_bytes(self, data: bytes) -> None:
+        """``data`` as it is (no encoding), through the stream's buffer if it has one."""
+        buffer = getattr(self.stream, "buffer", None)
+        if buffer is None:  # a text-only stream (a test's capture)
+            self.write(data.decode("utf-8"))
+            return
+        self.flush()
+        try:
+            buffer.write(data)
+            buffer.flush()
+        except OSError as exc:
+            raise StdoutFailed(exc) from None
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.stream, name)
 
 
 def shown(text: object) -> str:
@@ -30,8 +85,12 @@ def shown(text: object) -> str:
 
 
 def error(message: object) -> None:
-    """One line on stderr, as argparse prints its own errors."""
-    print(f"pmlm: error: {shown(message)}", file=sys.stderr)
+    """One line on stderr, as argparse prints its own errors (nothing if stderr itself
+    cannot be written: there is no one to tell)."""
+    try:
+        print(f"pmlm: error: {shown(message)}", file=sys.stderr, flush=True)
+    except OSError:
+        pass
 
 
 def bad_input(exc: Exception) -> int:
@@ -116,6 +175,9 @@ def claim_folders(stack: contextlib.ExitStack, targets: Sequence[tuple[str, Path
 def writable_dir(path: str | Path, option: str) -> Path:
     """Create ``path`` if needed and prove a file can be written there (ScenarioError)."""
     p = Path(path)
+    too_long = length_problem(p, extra_path=DEEPEST_FILE)
+    if too_long is not None:
+        raise ScenarioError("command line", option, too_long)
     try:
         if p.exists() and not p.is_dir():
             raise ScenarioError("command line", option, "a folder", f"{p} is a file")
@@ -132,6 +194,9 @@ def writable_dir(path: str | Path, option: str) -> Path:
 def writable_file(path: str | Path, option: str) -> Path:
     """The parent folder of ``path`` is writable and ``path`` is not a folder."""
     p = Path(path)
+    too_long = length_problem(p, TEMP_NAME_EXTRA)  # written beside as .<name>.XXXXXXXX
+    if too_long is not None:
+        raise ScenarioError("command line", option, too_long)
     if p.is_dir():
         raise ScenarioError("command line", option, "a file name", f"{p} is a folder")
     writable_dir(p.parent if str(p.parent) else Path("."), option)
@@ -163,6 +228,9 @@ def fmu_paths(args: argparse.Namespace) -> dict[str, Path] | None:
         return None
     from ..fmus.builder import BuildError, ensure_fmus
 
+    too_long = length_problem(args.fmu_dir, extra_path=DEEPEST_FILE)
+    if too_long is not None:
+        raise ScenarioError("command line", "--fmu-dir", too_long)
     try:
         Path(args.fmu_dir).mkdir(parents=True, exist_ok=True)
         return ensure_fmus(args.fmu_dir)

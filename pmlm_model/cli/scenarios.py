@@ -15,7 +15,7 @@ from ..cosim.algorithms import check_experiment
 from ..cosim.errors import ScenarioError
 from ..cosim.scenario import available_scenarios, find_scenarios, load_scenario, resolve_scenario
 from ..cosim.textfile import read_text
-from .common import EXIT_OK, bad_input
+from .common import EXIT_OK, GuardedStdout, bad_input
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
@@ -50,7 +50,9 @@ def _cmd_show(args: argparse.Namespace) -> int:
         text = read_text(path, str(path))  # bounded, regular files only: never blocks
     except ScenarioError as exc:
         return bad_input(exc)
-    sys.stdout.write(text)
+    # the file's own UTF-8 bytes, whatever the terminal's encoding (as cat does)
+    out = sys.stdout if isinstance(sys.stdout, GuardedStdout) else GuardedStdout(sys.stdout)
+    out.write_bytes(text.encode("utf-8"))
     return EXIT_OK
 
 

@@ -49,7 +49,8 @@ from .errors import ScenarioError
 from .validate import MAX_FILE_NAME
 
 __all__ = ["MARKER", "MARKER_FORMAT", "ForeignOutput", "OutputFolder", "OutputInUse",
-           "OutputWriteError", "file_name", "foreign_entry", "replace_file"]
+           "OutputWriteError", "file_name", "foreign_entry", "length_problem", "replace_file",
+           "shorten", "system_limits"]
 
 #: The marker file of an output folder and the first line it holds.
 MARKER = ".pmlm-output"
@@ -65,6 +66,48 @@ def file_name(name: str) -> str:
     (validate.plain_name refuses a name that is a path)."""
     safe = re.sub(r"[^A-Za-z0-9._+-]+", "_", name)[:MAX_FILE_NAME].strip("._")
     return safe or "scenario"
+
+
+def system_limits(path: str | Path) -> tuple[int, int]:
+    """(bytes per name, bytes per path) the file system of ``path`` (or of its nearest
+    existing folder) allows; 255 and 4096 where the system does not say."""
+    p = Path(os.path.abspath(path))
+    for folder in (p, *p.parents):
+        try:
+            return (int(os.pathconf(folder, "PC_NAME_MAX")),
+                    int(os.pathconf(folder, "PC_PATH_MAX")))
+        except (OSError, ValueError, AttributeError):  # absent, too long, or no pathconf
+            continue
+    return 255, 4096
+
+
+def length_problem(path: str | Path, extra_name: int = 0, extra_path: int = 0) -> str | None:
+    """Why the system would refuse ``path`` as too long, or None. ``extra_name``: bytes
+    pmlm adds to its last name (a temporary sibling ``.<name>.pmlm-new-XXXXXXXX``);
+    ``extra_path``: bytes of the deepest file pmlm writes below it."""
+    name_max, path_max = system_limits(path)
+    full = os.fsencode(os.path.abspath(path))
+    parts = Path(os.path.abspath(path)).parts
+    for i, part in enumerate(parts):
+        n = len(os.fsencode(part)) + (extra_name if i == len(parts) - 1 else 0)
+        if n > name_max:
+            return (f"a name of at most {name_max - (extra_name if i == len(parts) - 1 else 0)}"
+                    f" bytes, got {shorten(part)} ({len(os.fsencode(part))} bytes)")
+    if len(full) + extra_path >= path_max:
+        return (f"a path of at most {path_max - 1 - extra_path} bytes, got "
+                f"{shorten(os.fsdecode(full))} ({len(full)} bytes)")
+    return None
+
+
+def shorten(text: str, keep: int = 60) -> str:
+    """``text`` with its middle elided when it is longer than ``2 keep`` characters."""
+    return text if len(text) <= 2 * keep else f"{text[:keep]}...{text[-keep:]}"
+
+
+#: What OutputFolder adds to the name of its folder (``.<name>.pmlm-new-XXXXXXXX``) and
+#: the longest path it writes below it (``cosimulation/timeseries.csv``, a cross-check
+#: model's ``<name>_ref.csv``...), in bytes.
+TEMP_NAME_EXTRA, DEEPEST_FILE = 19, 128
 
 
 class ForeignOutput(ScenarioError):
@@ -236,6 +279,9 @@ class OutputFolder:
         t = self.target
         if t.parent == t:
             raise ScenarioError("command line", self.option, "a folder below the root", str(t))
+        too_long = length_problem(t, TEMP_NAME_EXTRA, DEEPEST_FILE)
+        if too_long is not None:
+            raise ScenarioError("command line", self.option, f"{too_long}; nothing ran")
         for p in (t.parent, *t.parent.parents):
             if p.exists() or p.is_symlink():
                 if not p.is_dir():
