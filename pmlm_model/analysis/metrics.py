@@ -26,12 +26,13 @@ class Metrics:
     maxe: float
     rmse: float
     overshoot: float
+    #: seconds from the run's start after which |e| stays within the settling band
     settling_time: float
     time_outside_bounds: float
     v_peak: float
     #: distance of y to the nearest bound (m), negative if y crossed one; inf without bounds
     bound_margin: float = float("inf")
-    #: max |e| for t >= settling_time (nan if it never settles)
+    #: max |e| for t >= start + settling_time (nan if it never settles)
     error_after_settling: float = float("nan")
     #: the ultimate error: max |e| over the final window [final_window_start, end]
     ultimate_error: float = float("nan")
@@ -41,8 +42,9 @@ class Metrics:
         return asdict(self)
 
 
-def settling_time(t: np.ndarray, e: np.ndarray, band: float) -> float:
-    """First time after which |e| stays within ``band`` to the end (nan if never)."""
+def settled_at(t: np.ndarray, e: np.ndarray, band: float) -> float:
+    """The first recorded time after which |e| stays within ``band`` to the end (nan if
+    never)."""
     outside = np.flatnonzero(np.abs(e) > band)
     if outside.size == 0:
         return float(t[0])
@@ -100,20 +102,23 @@ def compute_metrics(
     y_max: float,
     settle_band: float | None = None,
     final_window: float | None = None,
+    start: float | None = None,
 ) -> Metrics:
     """MAXE = max|e_i| (eq 46), RMSE = sqrt(mean e_i^2) (eq 47), with e = y - y_ref.
 
     Overshoot is how far y goes above the highest reference value (m);
     the settling band defaults to 2 % of the largest |y_ref| (at least 0.1 mm).
     The ultimate error (the paper's "error within +-0.02 mm") is max |e| over the final
-    window, ``final_window`` seconds long (default: the last 20 % of the run); the error
-    after settling is max |e| from the settling time on.
+    window, ``final_window`` seconds long (default: the last 20 % of the run); the settling
+    time is counted from ``start``, the run's start (default: the first sample's time),
+    and the error after settling is max |e| from then on.
     Samples should be equally spaced for RMSE to mean what eq (47) means.
     """
     e = y - y_ref
     if settle_band is None:
         settle_band = max(0.02 * float(np.max(np.abs(y_ref))), 1e-4)
-    ts = settling_time(t, e, settle_band)
+    settled = settled_at(t, e, settle_band)  # a time stamp; the settling time counts
+    t0 = float(t[0]) if start is None else float(start)  # from the run's start
     ultimate, start = ultimate_error(t, e, final_window)
     hi_y, lo_y = float(np.max(y)), float(np.min(y))
     return Metrics(
@@ -122,11 +127,11 @@ def compute_metrics(
         maxe=float(np.max(np.abs(e))),
         rmse=float(np.sqrt(np.mean(e * e))),
         overshoot=max(0.0, float(np.max(y) - np.max(y_ref))),
-        settling_time=ts,
+        settling_time=settled - t0,
         time_outside_bounds=time_outside(t, y, y_min, y_max),
         v_peak=float(np.max(np.abs(v))),
         bound_margin=bound_margin(lo_y, hi_y, y_min, y_max),
-        error_after_settling=window_maxe(t, e, ts),
+        error_after_settling=window_maxe(t, e, settled),
         ultimate_error=ultimate,
         final_window_start=start,
     )

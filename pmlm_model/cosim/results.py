@@ -150,7 +150,7 @@ def evaluate(result: RunResult) -> RunResult:
         lo, hi = ch.y_bounds or (-math.inf, math.inf)
         finite = np.isfinite(y)
         m = compute_metrics(result.time[finite], y[finite], yr[finite], v[finite], lo, hi,
-                            final_window=ch.final_window)
+                            final_window=ch.final_window, start=sc.experiment.start)
         if result.extremes is not None:
             y_min = min(m.y_min, result.extremes[0])
             y_max = max(m.y_max, result.extremes[1])
@@ -269,8 +269,14 @@ def claims_text(result: RunResult) -> list[str]:
     if math.isfinite(m.ultimate_error):
         out.append(f"ultimate error {_err(m.ultimate_error)} "
                    f"(t >= {m.final_window_start:.6g} s)")
-    out.append(f"settled at {m.settling_time:.3f} s" if math.isfinite(m.settling_time)
-               else "never settles")
+    start = result.scenario.experiment.start
+    if not math.isfinite(m.settling_time):
+        out.append("never settles")
+    elif start == 0:
+        out.append(f"settled at {m.settling_time:.3f} s")
+    else:  # the settling time counts from the start
+        out.append(f"settled {m.settling_time:.3f} s after the start "
+                   f"(t = {start + m.settling_time:.6g} s)")
     return out
 
 
