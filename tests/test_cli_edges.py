@@ -171,3 +171,20 @@ def test_a_broken_pipe_that_is_not_stdout_is_not_hidden(monkeypatch, capsys) -> 
     monkeypatch.setattr(scenarios, "_cmd_list", broken)
     assert main(["list"]) == 1
     assert "unexpected BrokenPipeError" in capsys.readouterr().err
+
+
+def test_a_closed_stdout_or_stderr(tmp_path) -> None:
+    """Started with stdout closed (`pmlm list >&-`): one line and exit 1, as for a full
+    stdout; with stderr closed, the messages go nowhere and the exit code stays; no file
+    pmlm opens becomes descriptor 1 or 2."""
+    closed_out = subprocess.run(["bash", "-c", 'exec "$@" >&-', "bash", *_pmlm("list")],
+                                capture_output=True, text=True, env=_env(tmp_path),
+                                timeout=120)
+    assert closed_out.returncode == 1
+    assert closed_out.stderr == ("pmlm: error: cannot write the output to stdout: Bad file "
+                                 "descriptor\n")
+    closed_err = subprocess.run(["bash", "-c", 'exec "$@" 2>&-', "bash",
+                                 *_pmlm("run", "no-such-scenario")],
+                                capture_output=True, text=True, env=_env(tmp_path),
+                                timeout=120)
+    assert closed_err.returncode == 2 and closed_err.stdout == ""

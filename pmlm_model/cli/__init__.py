@@ -38,6 +38,7 @@ from .common import (
     bad_input,
     error,
     shown,
+    to_stderr,
 )
 
 #: The command modules, in the order ``pmlm --help`` lists them.
@@ -75,16 +76,14 @@ def _on_signal(signum: int, frame: object) -> None:
     if REQUESTED.is_set():
         if not _EXIT_AT_ONCE:
             raise KeyboardInterrupt
-        import os
-
         try:
             sys.stdout.flush()
-            print("pmlm: error: interrupted", file=sys.stderr, flush=True)
+            to_stderr("pmlm: error: interrupted")
         finally:
             os._exit(130)
     REQUESTED.set()
-    print(f"pmlm: {signal.Signals(signum).name}: stopping after the current step "
-          "(again to stop now)", file=sys.stderr, flush=True)
+    to_stderr(f"pmlm: {signal.Signals(signum).name}: stopping after the current step "
+              "(again to stop now)")
 
 
 def _cwd_problem() -> str | None:
@@ -107,11 +106,11 @@ def _cwd_problem() -> str | None:
 def _silence_stdout() -> None:
     """Send what is left of stdout to the null device, so that the interpreter's own
     flush at exit does not fail again (and print a traceback)."""
-    with contextlib.suppress(OSError):
+    with contextlib.suppress(OSError, AttributeError, ValueError):
         fd = os.open(os.devnull, os.O_WRONLY)
         os.dup2(fd, sys.stdout.fileno())
         os.close(fd)
-    with contextlib.suppress(OSError):
+    with contextlib.suppress(OSError, StdoutFailed):
         sys.stdout.flush()
 
 
@@ -120,8 +119,9 @@ def _stdout_error(exc: OSError) -> int:
     more, 141 as a shell reports a tool that SIGPIPE ended; else (a full disk) one line
     on stderr naming the output, exit 1."""
     where = ""
-    with contextlib.suppress(OSError):
-        where = f" ({os.readlink('/proc/self/fd/1')})"
+    if not isinstance(getattr(sys.stdout, "stream", None), _ClosedStdout):
+        with contextlib.suppress(OSError):
+            where = f" ({os.readlink('/proc/self/fd/1')})"
     _silence_stdout()
     if isinstance(exc, BrokenPipeError):
         return EXIT_PIPE
@@ -206,13 +206,45 @@ def _unexpected(exc: Exception, debug: bool) -> int:
     return EXIT_FAIL
 
 
-def console() -> None:
-    """The ``pmlm`` command (console script and ``python -m pmlm_model.cli``). Text the
-    terminal's encoding cannot show (a scenario's non-ASCII description under
-    PYTHONIOENCODING=ascii) is written escaped (``\\u0394``), as Python writes stderr."""
+class _ClosedStdout:
+    """sys.stdout when the process started with its stdout closed (``pmlm list >&-``):
+    writing fails as writing to a closed descriptor does (EBADF), so the command ends
+    with one line and exit 1, as for a full stdout."""
+
+    def write(self, text: str) -> int:
+        raise OSError(errno.EBADF, os.strerror(errno.EBADF))
+
+    def flush(self) -> None:
+        return None
+
+
+def _standard_streams() -> None:
+    """Descriptors 0-2 that the process started without are opened on the null device
+    (as git does), so that no file pmlm opens (a lock, a result) becomes its stdout or
+    stderr, nor that of a process it starts; a missing stdout then fails on its first
+    write (_ClosedStdout), a missing stderr takes the messages to the null device. Text
+    the terminal's encoding cannot show (non-ASCII under PYTHONIOENCODING=ascii) is
+    written escaped (``\\u0394``), as Python writes stderr."""
+    for fd in (0, 1, 2):
+        try:
+            os.fstat(fd)
+        except OSError:
+            null = os.open(os.devnull, os.O_RDWR)
+            if null != fd:
+                os.dup2(null, fd)
+                os.close(null)
+            if fd == 1:
+                sys.stdout = _ClosedStdout()  # type: ignore[assignment]
+            elif fd == 2:
+                sys.stderr = open(fd, "w", closefd=False)  # noqa: SIM115 - the process's
     reconfigure = getattr(sys.stdout, "reconfigure", None)
     if reconfigure is not None:
         reconfigure(errors="backslashreplace")
+
+
+def console() -> None:
+    """The ``pmlm`` command (console script and ``python -m pmlm_model.cli``)."""
+    _standard_streams()
     sys.exit(main(exiting=True))
 
 

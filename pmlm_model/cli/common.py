@@ -84,13 +84,18 @@ def shown(text: object) -> str:
     return "".join(c if c.isprintable() or c == "\n" else repr(c)[1:-1] for c in str(text))
 
 
-def error(message: object) -> None:
-    """One line on stderr, as argparse prints its own errors (nothing if stderr itself
-    cannot be written: there is no one to tell)."""
+def to_stderr(line: str) -> None:
+    """One line on stderr; nothing if stderr itself cannot be written (full, closed):
+    there is no one to tell, and the command goes on to its exit code."""
     try:
-        print(f"pmlm: error: {shown(message)}", file=sys.stderr, flush=True)
-    except OSError:
+        print(line, file=sys.stderr, flush=True)
+    except (OSError, AttributeError):  # AttributeError: no stderr at all (None)
         pass
+
+
+def error(message: object) -> None:
+    """One line on stderr, as argparse prints its own errors."""
+    to_stderr(f"pmlm: error: {shown(message)}")
 
 
 def bad_input(exc: Exception) -> int:
@@ -101,7 +106,7 @@ def bad_input(exc: Exception) -> int:
 def warn(sc: Scenario) -> None:
     """The scenario's likely slips (Scenario.warnings), one line each on stderr."""
     for line in sc.warnings():
-        print(shown(f"pmlm: warning: {sc.source}: {line}"), file=sys.stderr)
+        to_stderr(shown(f"pmlm: warning: {sc.source}: {line}"))
 
 
 def load_all(args: argparse.Namespace, overrides: bool = True) -> list[Scenario]:
