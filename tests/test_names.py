@@ -87,6 +87,11 @@ def test_no_command_writes_outside_the_chosen_folder(kind, tmp_path, monkeypatch
             label, err)
         assert "Traceback" not in err
         assert _tree(sandbox) == before, (label, _tree(sandbox) ^ before)
+    before = _tree(sandbox)  # the commands that only read a scenario: said, not written
+    assert main(["list", "--dir", str(inputs)]) == 0
+    assert "scenario.name: expected a plain file name" in capsys.readouterr().out
+    assert main(["scenario", "show", sc]) == 0 and name in capsys.readouterr().out
+    assert _tree(sandbox) == before
 
 
 def test_export_ssp_as_a_user_types_it(tmp_path) -> None:
