@@ -155,3 +155,11 @@ def test_existing_names_keep_their_paths() -> None:
     for f in (ROOT / "scenarios").glob("*.toml"):
         n = load_scenario(f).name
         assert file_name(n) == n
+
+
+def test_a_report_case_stays_inside_work() -> None:
+    from pmlm_model.verification.report import case_key
+
+    assert case_key("paper_sim_step_constrained", "implicit") == \
+        "paper_sim_step_constrained-implicit"
+    assert Path("/w", case_key("../../x", "jacobi")).parent == Path("/w")

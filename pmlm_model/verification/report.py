@@ -102,10 +102,10 @@ def case_folders(work: Path, compare_algorithms: bool = True) -> dict[str, Any]:
     from ..cosim.folder import OutputFolder
     from ..cosim.scenario import load_scenario, resolve_scenario
 
-    names = [f"{n}-{load_scenario(resolve_scenario(n)).experiment.algorithm}"
+    names = [case_key(n, load_scenario(resolve_scenario(n)).experiment.algorithm)
              for names in PAIRS.values() for n in names]
     if compare_algorithms:
-        names += [f"{n}-{alg}" for n in ALGORITHM_COMPARISON for alg in COMPARED_ALGORITHMS]
+        names += [case_key(n, alg) for n in ALGORITHM_COMPARISON for alg in COMPARED_ALGORITHMS]
     folders: dict[str, Any] = {}
     try:
         for n in dict.fromkeys(names):
@@ -115,6 +115,14 @@ def case_folders(work: Path, compare_algorithms: bool = True) -> dict[str, Any]:
             f.release()
         raise
     return folders
+
+
+def case_key(name: str, algorithm: str) -> str:
+    """The folder of a case below ``--work``: NAME-ALGORITHM as one path component
+    (folder.file_name), so that a case stays inside ``--work`` whatever its name."""
+    from ..cosim.folder import file_name
+
+    return file_name(f"{name}-{algorithm}")
 
 
 def run_case(name: str, fmus: dict[str, Path], work: Path, algorithm: str | None = None,
@@ -135,7 +143,7 @@ def run_case(name: str, fmus: dict[str, Path], work: Path, algorithm: str | None
         sc = sc.with_overrides([], None, None, algorithm)
     ref = reference if reference is not None else run_reference(sc)
     cos = run_checked(sc, fmus, progress=progress, reference=ref)
-    key = f"{name}-{sc.experiment.algorithm}"
+    key = case_key(name, sc.experiment.algorithm)
     folder = (folders or {}).get(key) or OutputFolder(work / key, "--work")
     try:
         with folder.write() as tmp:
