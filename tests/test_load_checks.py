@@ -370,3 +370,26 @@ def test_an_integer_without_declared_bounds_is_an_fmi2_integer(monkeypatch) -> N
     monkeypatch.setattr(interfaces, "variables",
                         lambda model: (var._replace(min=None, max=None),))
     assert _integer_range("PMLMPlant", "integrator") == INT32_RANGE == (-2**31, 2**31 - 1)
+
+
+def test_the_ranges_checked_are_those_the_fmus_declare(fmus) -> None:
+    """Every Integer parameter's range at load is its modelDescription.xml min/max, and
+    an Enumeration's values are its declared items."""
+    from fmpy import read_model_description
+
+    from pmlm_model.cosim.scenario import _enum_items, _integer_range
+
+    seen = 0
+    for name, path in fmus.items():
+        md = read_model_description(str(path))
+        for v in md.modelVariables:
+            if v.causality != "parameter" or v.type not in ("Integer", "Enumeration"):
+                continue
+            seen += 1
+            if v.type == "Enumeration":
+                items = [i.name for i in v.declaredType.items]
+                assert list(_enum_items(name, v.name)) == items, (name, v.name)
+                assert [int(i.value) for i in v.declaredType.items] == list(range(len(items)))
+            else:
+                assert _integer_range(name, v.name) == (int(v.min), int(v.max)), (name, v.name)
+    assert seen == 3  # the plant's integrator, the trajectory's kind, the pulse shape
