@@ -188,3 +188,22 @@ def test_a_closed_stdout_or_stderr(tmp_path) -> None:
                                 capture_output=True, text=True, env=_env(tmp_path),
                                 timeout=120)
     assert closed_err.returncode == 2 and closed_err.stdout == ""
+
+
+@pytest.mark.parametrize("argv, name", [
+    (["run", str(QUICK), "--out", ""], "--out"),
+    (["export-ssp", str(QUICK), "-o", " "], "--output"),
+    (["guarantee", str(QUICK), "--json", ""], "--json"),
+    (["run", ""], "SCENARIO"),
+    (["scenario", "show", ""], "SCENARIO"),
+    (["run", str(QUICK), "--set", ""], "--set"),
+    (["crosscheck", ""], "DEST"),
+])
+def test_an_empty_value_is_bad_input(argv, name, tmp_path, monkeypatch, capsys) -> None:
+    """`--out ''` is not the default folder: exit 2 naming the option, nothing written."""
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"pmlm: error: command line: {name}: expected a value, not an "
+                          "empty string") and err.count("\n") == 1, err
+    assert list(tmp_path.iterdir()) == []

@@ -86,6 +86,27 @@ def _on_signal(signum: int, frame: object) -> None:
               "(again to stop now)")
 
 
+def _empty_value(parser: argparse.ArgumentParser,
+                 args: argparse.Namespace) -> tuple[str, str] | None:
+    """The first option or argument of the command given as an empty (or blank) string:
+    (its name as the user typed it, the value); ``--out ''`` would otherwise mean the
+    default folder."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            chosen = action.choices.get(getattr(args, action.dest, None) or "")
+            found = None if chosen is None else _empty_value(chosen, args)
+            if found is not None:
+                return found
+            continue
+        value = getattr(args, action.dest, None)
+        values = value if isinstance(value, list) else [value]
+        blank = next((v for v in values if isinstance(v, str) and not v.strip()), None)
+        if blank is not None:
+            return (action.option_strings[-1] if action.option_strings else
+                    action.metavar or action.dest), blank
+    return None
+
+
 def _cwd_problem() -> str | None:
     """What is wrong with the current directory (removed, unreadable), or None: every
     command reads ./scenarios and writes relative paths."""
@@ -150,10 +171,15 @@ def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
     from ..cosim.errors import ScenarioError
     from ..cosim.interrupt import REQUESTED
 
+    parser = make_parser()
     try:
-        args = make_parser().parse_args(argv)
+        args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, or argparse's own usage error (exit 2)
         return int(exc.code or 0) if not isinstance(exc.code, str) else EXIT_BAD_INPUT
+    empty = _empty_value(parser, args)
+    if empty is not None:
+        return bad_input(ScenarioError("command line", empty[0], "a value, not an empty "
+                                       "string", empty[1]))
     cwd = _cwd_problem()
     if cwd is not None:
         error(cwd)
