@@ -156,8 +156,8 @@ def _too_long(exc: OSError) -> int:
 
     path = exc.filename or ""
     name_max, path_max = system_limits(path or ".")
-    shown_path = f"{shorten(shown(path))} ({len(os.fsencode(path))} bytes)" if path else \
-        "a path given"
+    shown_path = (f"{shorten(shown(path))} ({len(os.fsencode(path))} bytes)" if path
+                  else "a path given")
     error(f"{shown_path}: {exc.strerror}: the system allows {name_max} bytes per name and "
           f"{path_max - 1} per path")
     return EXIT_BAD_INPUT
