@@ -87,12 +87,11 @@ def length_problem(path: str | Path, extra_name: int = 0, extra_path: int = 0) -
     ``extra_path``: bytes of the deepest file pmlm writes below it."""
     name_max, path_max = system_limits(path)
     full = os.fsencode(os.path.abspath(path))
-    parts = Path(os.path.abspath(path)).parts
-    for i, part in enumerate(parts):
-        n = len(os.fsencode(part)) + (extra_name if i == len(parts) - 1 else 0)
-        if n > name_max:
-            return (f"a name of at most {name_max - (extra_name if i == len(parts) - 1 else 0)}"
-                    f" bytes, got {shorten(part)} ({len(os.fsencode(part))} bytes)")
+    *folders, last = Path(os.path.abspath(path)).parts
+    for part, extra in [*((f, 0) for f in folders), (last, extra_name)]:
+        if len(os.fsencode(part)) + extra > name_max:
+            return (f"a name of at most {name_max - extra} bytes, got {shorten(part)} "
+                    f"({len(os.fsencode(part))} bytes)")
     if len(full) + extra_path >= path_max:
         return (f"a path of at most {path_max - 1 - extra_path} bytes, got "
                 f"{shorten(os.fsdecode(full))} ({len(full)} bytes)")
