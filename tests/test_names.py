@@ -163,3 +163,16 @@ def test_a_report_case_stays_inside_work() -> None:
     assert case_key("paper_sim_step_constrained", "implicit") == \
         "paper_sim_step_constrained-implicit"
     assert Path("/w", case_key("../../x", "jacobi")).parent == Path("/w")
+
+
+@pytest.mark.parametrize("name", ["../../ESC", "/abs/ESC", "..", "a/../../b", "C:\\x"])
+def test_the_command_line_joins_a_name_inside_its_folder(name) -> None:
+    """out_dir (run, check, reference, compare) with a name that bypassed the load
+    checks: the folder is results/<one component> or --out/<one component>."""
+    import argparse
+
+    from pmlm_model.cli.common import out_dir
+
+    assert out_dir(argparse.Namespace(out=None), name, 1, "-reference").parent == \
+        Path("results")
+    assert out_dir(argparse.Namespace(out="/chosen"), name, 2).parent == Path("/chosen")
