@@ -150,6 +150,12 @@ def test_file_name_is_one_component_inside_its_folder(name) -> None:
     assert child.parent == folder and os.path.normpath(child) == str(child)
 
 
+@pytest.mark.parametrize("name, part", [("CON", "_CON"), ("nul.txt", "_nul.txt"),
+                                        ("com1", "_com1"), ("console", "console")])
+def test_a_windows_device_name_is_no_device(name, part) -> None:
+    assert file_name(name) == part
+
+
 def test_existing_names_keep_their_paths() -> None:
     """The join-time guard leaves the names of the bundled scenarios as they are."""
     for f in (ROOT / "scenarios").glob("*.toml"):

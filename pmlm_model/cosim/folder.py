@@ -57,15 +57,20 @@ MARKER = ".pmlm-output"
 MARKER_FORMAT = "pmlm-model output folder, format 1"
 
 
+#: Names Windows takes for devices in any folder (``CON``, ``nul.txt``...).
+_DEVICE = re.compile(r"(CON|PRN|AUX|NUL|COM[0-9]|LPT[0-9])(\..*)?\Z", re.IGNORECASE)
+
+
 def file_name(name: str) -> str:
     """A name (a scenario's) as the one path component pmlm writes it under, in every
     command: letters, digits and ``._+-`` (any other run of characters becomes ``_``),
     no leading or trailing ``.``/``_``, at most MAX_FILE_NAME characters; never empty,
-    a separator or ``..``. The guard where a folder and a name are joined: the name
-    stays inside that folder even if it did not come through the load checks
-    (validate.plain_name refuses a name that is a path)."""
+    a separator, ``..`` or a Windows device name (``CON`` becomes ``_CON``). The guard
+    where a folder and a name are joined: the name stays inside that folder even if it
+    did not come through the load checks (validate.plain_name refuses a name that is a
+    path)."""
     safe = re.sub(r"[^A-Za-z0-9._+-]+", "_", name)[:MAX_FILE_NAME].strip("._")
-    return safe or "scenario"
+    return f"_{safe}" if _DEVICE.match(safe) else safe or "scenario"
 
 
 def system_limits(path: str | Path) -> tuple[int, int]:
