@@ -182,3 +182,8 @@ def test_the_command_line_joins_a_name_inside_its_folder(name) -> None:
     assert out_dir(argparse.Namespace(out=None), name, 1, "-reference").parent == \
         Path("results")
     assert out_dir(argparse.Namespace(out="/chosen"), name, 2).parent == Path("/chosen")
+
+
+def test_a_long_device_like_name_stays_short() -> None:
+    part = file_name("CON." + "x" * 200)
+    assert part.startswith("_CON.") and len(part) == MAX_FILE_NAME

@@ -70,7 +70,7 @@ def file_name(name: str) -> str:
     did not come through the load checks (validate.plain_name refuses a name that is a
     path)."""
     safe = re.sub(r"[^A-Za-z0-9._+-]+", "_", name)[:MAX_FILE_NAME].strip("._")
-    return f"_{safe}" if _DEVICE.match(safe) else safe or "scenario"
+    return f"_{safe[:MAX_FILE_NAME - 1]}" if _DEVICE.match(safe) else safe or "scenario"
 
 
 def system_limits(path: str | Path) -> tuple[int, int]:
