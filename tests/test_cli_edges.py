@@ -207,3 +207,14 @@ def test_an_empty_value_is_bad_input(argv, name, tmp_path, monkeypatch, capsys) 
     assert err.startswith(f"pmlm: error: command line: {name}: expected a value, not an "
                           "empty string") and err.count("\n") == 1, err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["run", str(QUICK), "--fmu-dir", "/dev/null"], "--fmu-dir: expected a folder of "
+     "buildable FMUs, got '/dev/null, which is not a folder'"),
+    (["verify", "/dev/null"], "/dev/null is not an FMU file or a folder"),
+])
+def test_a_device_where_a_folder_goes_is_named(argv, words, capsys) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert words in err and err.count("\n") == 1, err

@@ -239,6 +239,9 @@ def fmu_paths(args: argparse.Namespace) -> dict[str, Path] | None:
     try:
         Path(args.fmu_dir).mkdir(parents=True, exist_ok=True)
         return ensure_fmus(args.fmu_dir)
+    except FileExistsError:
+        raise ScenarioError("command line", "--fmu-dir", "a folder of buildable FMUs",
+                            f"{args.fmu_dir}, which is not a folder") from None
     except (BuildError, OSError) as exc:
         raise ScenarioError("command line", "--fmu-dir", "a folder of buildable FMUs",
                             str(exc)) from None

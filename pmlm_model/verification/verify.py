@@ -296,7 +296,8 @@ def verify(path: str | Path, ref: str | Path | None = None, inputs: str | Path |
                               f"({path}): a model directory holds its own <Model>_ref.csv, "
                               "_in.csv and _ref.opt")
         if not path.is_dir():
-            raise VerifyError(f"{path} does not exist")
+            raise VerifyError(f"{path} is not an FMU file or a folder" if path.exists()
+                              else f"{path} does not exist")
         dirs = find_models(path)
         if not dirs:
             raise VerifyError(f"no model directory (<Model>/<Model>.fmu) under {path}")
