@@ -51,7 +51,8 @@ def make_parser() -> argparse.ArgumentParser:
         prog="pmlm",
         description="Robust bounded control of a permanent magnet linear motor (Zhen et al., "
                     "IEEE Access 2022) as FMI 2.0 co-simulation. Exit codes: 0 passed, 1 a run "
-                    "stopped or a check failed, 2 bad input.")
+                    "stopped or a check failed, 2 bad input, 141 the reader of the output "
+                    "left (a closed pipe).")
     parser.add_argument("--debug", action="store_true",
                         help="show the traceback of an unexpected error")
     sub = parser.add_subparsers(dest="command", required=True)
