@@ -263,7 +263,8 @@ def _standard_streams() -> None:
             if fd == 1:
                 sys.stdout = _ClosedStdout()  # type: ignore[assignment]
             elif fd == 2:
-                sys.stderr = open(fd, "w", closefd=False)  # noqa: SIM115 - the process's
+                sys.stderr = open(fd, "w", errors="backslashreplace",  # noqa: SIM115
+                                  closefd=False)
     reconfigure = getattr(sys.stdout, "reconfigure", None)
     if reconfigure is not None:
         reconfigure(errors="backslashreplace")
