@@ -14,6 +14,7 @@ from .common import (
     add_force,
     add_overrides,
     bad_input,
+    file_name,
     fmu_paths,
     load_one,
     own_file,
@@ -29,7 +30,7 @@ def _cmd_export_ssp(args: argparse.Namespace) -> int:
         sc = load_one(args)
         if why := cannot_run(sc, args.importer):
             return bad_input(ValueError(f"{sc.source}: --for {args.importer}: {why}"))
-        args.output = own_file(args.output or f"{sc.name}.ssp", "--output", is_our_ssp,
+        args.output = own_file(args.output or f"{file_name(sc.name)}.ssp", "--output", is_our_ssp,
                                "an SSP archive", args.force)
         fmus = fmu_paths(args)
     except ScenarioError as exc:
@@ -85,7 +86,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("export-ssp", help="write the scenario as an SSP 1.0 archive")
     p.add_argument("scenario", metavar="SCENARIO")
-    p.add_argument("-o", "--output", default=None, help="archive (default <scenario>.ssp)")
+    p.add_argument("-o", "--output", default=None,
+                   help="archive (default <scenario>.ssp in the current folder)")
     p.add_argument("--for", dest="importer", default="ssp", choices=list(IMPORTERS),
                    help="write what that importer reads (default: SSP 1.0 as the standard "
                    "says); refused, exit 2, if the scenario sets what it cannot")

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from ..cosim.folder import file_name
 from ..cosim.scenario import Scenario
 from .ssp import ImporterError, cannot_run, export_ssp, unreadable
 
@@ -256,7 +257,7 @@ def run_importer(sc: Scenario, fmu_paths: dict[str, Path], name: str, folder: Pa
     """``sc`` exported for the importer ``name`` (``<scenario>-<name>.ssp`` in ``folder``)
     and run in it; not run, saying why, where the export refuses."""
     try:
-        ssp = export_ssp(sc, fmu_paths, folder / f"{sc.name}-{name}.ssp", importer=name)
+        ssp = export_ssp(sc, fmu_paths, folder / f"{file_name(sc.name)}-{name}.ssp", importer=name)
     except ImporterError as exc:
         return Series(_LABELS[name], skipped=str(exc).removeprefix(f"{sc.name}: "),
                       cannot=True)
@@ -279,7 +280,7 @@ def interop(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
     with tempfile.TemporaryDirectory(prefix="pmlm-interop-") as tmp:
         folder = Path(work or tmp)
         if work is not None:
-            export_ssp(sc, fmu_paths, folder / f"{sc.name}.ssp")
+            export_ssp(sc, fmu_paths, folder / f"{file_name(sc.name)}.ssp")
         runs: list[tuple[str, Callable[[], Series]]] = [
             ("ours, jacobi", lambda: run_ours(sc, fmu_paths, "jacobi"))]
         runs += [(_LABELS[n], lambda n=n: run_importer(sc, fmu_paths, n, folder))
