@@ -64,6 +64,49 @@ def test_corrupt_and_stale_cached_fmus_are_rebuilt(fmus, cache, capsys) -> None:
     assert capsys.readouterr().err == ""
 
 
+def _rezip(path: Path, member: str, extra: bytes) -> None:
+    """Rewrite ``path`` with ``extra`` appended to ``member``: valid CRCs, the same GUID."""
+    with zipfile.ZipFile(path) as zf:
+        members = [(i, zf.read(i)) for i in zf.infolist()]
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for info, data in members:
+            zf.writestr(info, data + extra if info.filename == member else data)
+
+
+def test_an_fmu_changed_since_its_build_or_without_a_digest_is_rebuilt(fmus, cache,
+                                                                        capsys) -> None:
+    got = build.ensure_fmus()
+    digests = cache / "sha256" / got["PMLMPlant"].parent.relative_to(cache)
+    assert sorted(os.listdir(digests)) == sorted(f"{n}.fmu" for n in build.FMU_NAMES)
+    _rezip(got["PMLMPlant"], "resources/slavemodule.txt", b"\n")
+    (digests / "Trajectory.fmu").unlink()  # e.g. an older pmlm-model's cache
+    got["Disturbance"].chmod(0o666)
+    assert build.ensure_fmus() == got
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 3, err
+    for n, says in (("PMLMPlant", "modified since it was built"),
+                    ("Trajectory", "no SHA-256 recorded at build"),
+                    ("Disturbance", "writable by others (mode 0666)")):
+        assert any(f"{n}.fmu" in e and says in e for e in err), (n, err)
+    for n in build.FMU_NAMES:
+        assert got[n].read_bytes() == fmus[n].read_bytes(), n
+    build.ensure_fmus()
+    assert capsys.readouterr().err == ""
+
+
+def test_an_fmi3_fmu_changed_since_its_build_is_rebuilt(cache) -> None:
+    pytest.importorskip("pythonfmu3")
+    from pmlm_model.fmus.builder3 import ensure_fmus3
+
+    got = ensure_fmus3("cs")
+    fresh = {n: p.read_bytes() for n, p in got.items()}
+    with zipfile.ZipFile(got["Trajectory"]) as zf:
+        member = next(n for n in zf.namelist() if n.startswith("resources/") and n.endswith(".py"))
+    _rezip(got["Trajectory"], member, b"\n")
+    assert ensure_fmus3("cs") == got
+    assert {n: p.read_bytes() for n, p in got.items()} == fresh
+
+
 def test_two_processes_building_the_cache_at_once(fmus, cache) -> None:
     env = {**os.environ, "PMLM_CACHE_DIR": str(cache)}
     code = "from pmlm_model.fmus.builder import build_fmus; build_fmus()"

@@ -111,7 +111,10 @@ def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
             raise
         from ..cosim.unpacked import UnpackError
         from ..fmus.builder import BuildError
+        from ..fmus.cache import UntrustedFolderError
 
+        if isinstance(exc, UntrustedFolderError):  # a folder others could write: not used
+            return bad_input(exc)
         if isinstance(exc, (BuildError, UnpackError)):  # said clearly where they arise
             error(exc)
             return EXIT_FAIL

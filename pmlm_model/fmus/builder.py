@@ -46,6 +46,7 @@ from xml.etree import ElementTree as ET
 
 from ..interfaces import BASE_UNITS, INTERFACES, OUTPUT, PARAMETER, UNIT_DEFINITIONS
 from ..interfaces.text import bound_text, equations, real_text, start_text
+from . import cache
 
 __all__ = [
     "FMU_NAMES",
@@ -489,6 +490,7 @@ def _build_one(name: str, digest: str, dest: Path, needs_execution_tool: bool = 
     finally:
         if tmp.exists():
             tmp.unlink()
+    cache.record(path)  # its SHA-256, if in the cache (verified before reuse)
     return path
 
 
@@ -528,6 +530,7 @@ def build_fmus(names: list[str] | None = None, dest: str | Path | None = None,
         dest = Path(dest)
     else:
         dest = default_dest() if needs_execution_tool else default_dest() / "no-execution-tool"
+    cache.trusted_dir(dest)  # the cache: made private, refused if others could write there
     dest.mkdir(parents=True, exist_ok=True)
     digest = source_stamp()
     return [_build_one(n, digest, dest, needs_execution_tool) for n in names]
@@ -562,7 +565,7 @@ def ensure_fmus(dest: str | Path | None = None) -> dict[str, Path]:
 
     digest = source_stamp()
     user_folder = dest is not None
-    dest = Path(dest) if dest is not None else cache_dir(digest)
+    dest = cache.trusted_dir(Path(dest) if dest is not None else cache_dir(digest))
     out = {}
     stale = []
     for n in FMU_NAMES:

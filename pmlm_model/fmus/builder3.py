@@ -43,6 +43,7 @@ from xml.etree import ElementTree as ET
 from ..interfaces import BASE_UNITS, INPUT, INTERFACES, OUTPUT, PARAMETER, REAL, UNIT_DEFINITIONS
 from ..interfaces.text import real_text
 from . import builder as _b
+from . import cache
 
 __all__ = ["FMI3_KINDS", "build_fmus3", "default_dest3", "ensure_fmus3", "source_stamp3"]
 
@@ -371,6 +372,7 @@ def _build_one3(kind: str, name: str, digest: str, dest: Path) -> Path:
     finally:
         if tmp.exists():
             tmp.unlink()
+    cache.record(path)  # its SHA-256, if in the cache (verified before reuse)
     return path
 
 
@@ -397,6 +399,7 @@ def build_fmus3(kind: str, names: list[str] | None = None,
         dest = Path(dest)
     else:
         dest = default_dest3(kind)
+    cache.trusted_dir(dest)  # the cache: made private, refused if others could write there
     dest.mkdir(parents=True, exist_ok=True)
     digest = source_stamp3()
     return [_build_one3(kind, n, digest, dest) for n in names]
@@ -412,7 +415,7 @@ def ensure_fmus3(kind: str, dest: str | Path | None = None) -> dict[str, Path]:
 
     names = _check3(kind, None)
     digest = source_stamp3()
-    dest = Path(dest) if dest is not None else default_dest3(kind)
+    dest = cache.trusted_dir(Path(dest) if dest is not None else default_dest3(kind))
     out, stale = {}, []
     for n in names:
         path = out[n] = dest / f"{n}.fmu"
@@ -421,7 +424,7 @@ def ensure_fmus3(kind: str, dest: str | Path | None = None) -> dict[str, Path]:
                 m = _TOKEN_RE.search(zf.read("modelDescription.xml")[:3000])
         except (OSError, KeyError, zipfile.BadZipFile):
             m = None
-        if m is None or m.group(1).decode() != token(digest, kind, n):
+        if m is None or m.group(1).decode() != token(digest, kind, n) or cache.verified(path):
             stale.append(n)
     if stale:
         build_fmus3(kind, stale, dest)
