@@ -1,8 +1,9 @@
-"""FMUs another user could change are never run (pmlm_model/fmus/cache.py): a cache
-folder of another account or writable by others is refused (exit 2, one line naming it),
-an FMU of another account or modified since it was built is rebuilt. The tampered FMUs
-append code to the plant's slave module that writes a marker file: the marker proves
-whether that code ran.
+"""Folders and FMUs another user could change are never used (pmlm_model/fmus/cache.py,
+pmlm_model/cosim/unpacked.py): a cache folder of another account or writable by others
+is refused (exit 2, one line naming it), an FMU of another account or modified since it
+was built is rebuilt, and a TMPDIR others could write to is not unpacked into. The
+tampered FMUs append code to the plant's slave module that writes a marker file: the
+marker proves whether that code ran.
 
 The two-account tests run as root (``useradd`` + ``runuser``) and skip elsewhere."""
 
@@ -126,6 +127,40 @@ def test_a_sticky_folder_above_the_cache_is_fine_and_new_folders_are_private(tmp
             assert os.stat(x).st_mode & 0o777 == 0o700, x
 
 
+@pytest.mark.skipif(not hasattr(os, "getuid"), reason="POSIX owners and modes")
+def test_a_tmpdir_others_can_write_is_not_unpacked_into(fmus, tmp_path) -> None:
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    tmp.chmod(0o777)  # not sticky: anyone may rename a folder in it and put theirs there
+    assert pmlm_run(tmp_path / "cache", tmp_path / "first").returncode == 0  # built
+    r = pmlm_run(tmp_path / "cache", tmp_path / "out", TMPDIR=str(tmp))
+    assert r.returncode == 2, r.stderr
+    err = r.stderr.splitlines()
+    assert len(err) == 1 and f"{tmp} is writable by group and others" in err[0], err
+    assert "TMPDIR" in err[0] and list(tmp.iterdir()) == []
+
+
+def test_a_replaced_unpacked_folder_is_not_reused(fmus, tmp_path) -> None:
+    """The process's folder of unpacked FMUs, renamed away and a look-alike put in its
+    place (as another user could in a TMPDIR writable by others): unpacked anew."""
+    from pmlm_model.cosim import unpacked
+
+    fmu = tmp_path / "T.fmu"
+    shutil.copyfile(fmus["Trajectory"], fmu)
+    first = unpacked.unpacked(fmu)
+    root = unpacked._folder()
+    os.rename(root, f"{root}.away")
+    try:
+        shutil.copytree(f"{root}.away", root)  # the same names and files, not the same folder
+        again = unpacked.unpacked(fmu)
+        assert not again.startswith(root + os.sep) and Path(again, "modelDescription.xml").is_file()
+        assert unpacked.unpacked(fmu) == again
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+        shutil.rmtree(f"{root}.away", ignore_errors=True)
+    assert first.startswith(root + os.sep)
+
+
 # -- two accounts ---------------------------------------------------------------------
 
 
@@ -224,3 +259,16 @@ def test_an_fmu_of_another_account_in_the_cache_is_rebuilt(other, shared, fmus) 
     assert not marker.exists()
     assert plant.stat().st_uid == os.getuid()
     assert plant.read_bytes() == fmus["PMLMPlant"].read_bytes()
+
+
+def test_a_tmpdir_of_another_account_is_not_unpacked_into(other, shared, fmus) -> None:
+    user, _ = other
+    tmp = shared / "tmp"
+    tmp.mkdir()
+    shutil.chown(tmp, user)
+    assert pmlm_run(shared / "cache", shared / "first").returncode == 0  # built
+    r = pmlm_run(shared / "cache", shared / "out", TMPDIR=str(tmp))
+    assert r.returncode == 2, r.stderr
+    err = r.stderr.splitlines()
+    assert len(err) == 1 and f"{tmp} is owned by {user}" in err[0] and "TMPDIR" in err[0], err
+    assert list(tmp.iterdir()) == []

@@ -13,6 +13,14 @@ once their owner is gone.
 
 An FMU must not write into its unpacked folder (its resources are read-only): the
 same folder serves every instance and run of that file in this process.
+
+The files unpacked there are run, so only this user may be able to change them: the
+temporary folder (TMPDIR) and every folder above it must be this user's or root's and
+not writable by others unless sticky (``/tmp``; pmlm_model.fmus.cache.private_problem),
+else nothing is unpacked (UntrustedFolderError, one line naming the folder; the CLI
+exits 2). The process's folder is made by ``mkdtemp`` (mode 0700) and reused only while
+it is the same folder (device, inode), this user's, mode 0700; only this user's folders
+are swept as orphans.
 """
 
 from __future__ import annotations
@@ -20,12 +28,15 @@ from __future__ import annotations
 import atexit
 import os
 import shutil
+import stat
 import tempfile
 import threading
 from pathlib import Path
 from typing import Any
 
 from fmpy import extract, read_model_description
+
+from ..fmus.cache import UntrustedFolderError, private_problem
 
 
 class UnpackError(OSError):
@@ -41,6 +52,8 @@ _PREFIX = "pmlm-fmus-"
 _dirs: dict[tuple, tuple[int, str, tuple[str, ...]]] = {}
 _descriptions: dict[tuple, Any] = {}
 _root: str | None = None
+#: (device, inode) of _root when it was made
+_root_id: tuple[int, int] | None = None
 #: Runs in threads of one process (a Dask worker's) unpack one at a time.
 _lock = threading.Lock()
 
@@ -56,7 +69,7 @@ def unpacked(path: str | Path) -> str:
     key = _key(path)
     with _lock:
         pid, d, files = _dirs.get(key, (None, "", ()))
-        if pid == os.getpid():  # (a forked child unpacks its own: the parent removes its)
+        if pid == os.getpid() and _intact():  # (a forked child unpacks its own)
             if files and all(os.path.isfile(f) for f in files):
                 return d
             # files removed meanwhile (a cleaner of old temporary files): unpack anew
@@ -92,15 +105,40 @@ def model_description(path: str | Path) -> Any:
 def _folder() -> str:
     """This process's folder of unpacked FMUs (created, and registered for removal at
     exit, on first use; again if it was removed meanwhile)."""
-    global _root
-    if _root is not None and os.path.isdir(_root) and _owner(_root) == _me():
+    global _root, _root_id
+    if _intact() and _owner(_root) == _me():
         return _root
+    tmp = tempfile.gettempdir()
+    why = private_problem(tmp)
+    if why is not None:
+        raise UntrustedFolderError(
+            f"FMUs are not unpacked into the temporary folder {tmp}: {why}, so another user "
+            "could change the FMU files run from there (set TMPDIR to a folder of your own)")
     _remove_orphans()
     _root = tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-")
+    st = os.lstat(_root)
+    _root_id = (st.st_dev, st.st_ino)
     atexit.register(_remove, _root, os.getpid())  # (also if the owner file cannot be written)
     Path(_root, _OWNER).write_text(" ".join(map(str, _me())), encoding="utf-8")
     _dirs.clear()
     return _root
+
+
+def _mine(st: os.stat_result) -> bool:
+    """A folder of this user that nobody else can enter (mode 0700 as mkdtemp makes it)."""
+    return (stat.S_ISDIR(st.st_mode) and stat.S_IMODE(st.st_mode) & 0o077 == 0
+            and st.st_uid == getattr(os, "getuid", lambda: st.st_uid)())
+
+
+def _intact() -> bool:
+    """This process's folder is still the one it made (not removed, not replaced)."""
+    if _root is None:
+        return False
+    try:
+        st = os.lstat(_root)
+    except OSError:
+        return False
+    return _mine(st) and (st.st_dev, st.st_ino) == _root_id
 
 
 def _me() -> tuple[int, str]:
@@ -138,14 +176,14 @@ def _alive(pid: int) -> bool:
 
 
 def _remove_orphans() -> None:
-    """Remove folders of unpacked FMUs whose owner process no longer runs: only folders
-    this module made (the name and the owner file both say so) by a process of this PID
-    namespace (a process of another container sharing the temporary folder is left
-    alone: its process ids mean nothing here)."""
+    """Remove folders of unpacked FMUs whose owner process no longer runs: only this
+    user's folders this module made (the name and the owner file both say so) by a
+    process of this PID namespace (a process of another container sharing the temporary
+    folder is left alone: its process ids mean nothing here)."""
     me = _me()
     try:
         candidates = [p for p in Path(tempfile.gettempdir()).glob(f"{_PREFIX}*")
-                      if p.is_dir()]
+                      if _mine(p.lstat())]
     except OSError:
         return
     for p in candidates:
