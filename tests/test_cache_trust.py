@@ -132,12 +132,15 @@ def test_a_tmpdir_others_can_write_is_not_unpacked_into(fmus, tmp_path) -> None:
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     tmp.chmod(0o777)  # not sticky: anyone may rename a folder in it and put theirs there
-    assert pmlm_run(tmp_path / "cache", tmp_path / "first").returncode == 0  # built
-    r = pmlm_run(tmp_path / "cache", tmp_path / "out", TMPDIR=str(tmp))
-    assert r.returncode == 2, r.stderr
-    err = r.stderr.splitlines()
-    assert len(err) == 1 and f"{tmp} is writable by group and others" in err[0], err
-    assert "TMPDIR" in err[0] and list(tmp.iterdir()) == []
+    cache = tmp_path / "cache"
+    for built in (False, True):  # the build imports the slave modules from TMPDIR too
+        r = pmlm_run(cache, tmp_path / "out", TMPDIR=str(tmp))
+        assert r.returncode == 2, r.stderr
+        err = r.stderr.splitlines()
+        assert len(err) == 1 and f"{tmp} is writable by group and others" in err[0], err
+        assert "TMPDIR" in err[0] and list(tmp.iterdir()) == []
+        assert all(p.suffix != ".fmu" for p in cache.rglob("*")) != built
+        assert pmlm_run(cache, tmp_path / "first").returncode == 0  # built
 
 
 def test_a_replaced_unpacked_folder_is_not_reused(fmus, tmp_path) -> None:

@@ -16,7 +16,7 @@ same folder serves every instance and run of that file in this process.
 
 The files unpacked there are run, so only this user may be able to change them: the
 temporary folder (TMPDIR) and every folder above it must be this user's or root's and
-not writable by others unless sticky (``/tmp``; pmlm_model.fmus.cache.private_problem),
+not writable by others unless sticky (``/tmp``; pmlm_model.fmus.cache.private_tmpdir),
 else nothing is unpacked (UntrustedFolderError, one line naming the folder; the CLI
 exits 2). The process's folder is made by ``mkdtemp`` (mode 0700) and reused only while
 it is the same folder (device, inode), this user's, mode 0700; only this user's folders
@@ -36,7 +36,7 @@ from typing import Any
 
 from fmpy import extract, read_model_description
 
-from ..fmus.cache import UntrustedFolderError, private_problem
+from ..fmus.cache import private_tmpdir
 
 
 class UnpackError(OSError):
@@ -108,14 +108,9 @@ def _folder() -> str:
     global _root, _root_id
     if _intact() and _owner(_root) == _me():
         return _root
-    tmp = tempfile.gettempdir()
-    why = private_problem(tmp)
-    if why is not None:
-        raise UntrustedFolderError(
-            f"FMUs are not unpacked into the temporary folder {tmp}: {why}, so another user "
-            "could change the FMU files run from there (set TMPDIR to a folder of your own)")
+    tmp = private_tmpdir()  # else UntrustedFolderError: nothing is unpacked there
     _remove_orphans()
-    _root = tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-")
+    _root = tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-", dir=tmp)
     st = os.lstat(_root)
     _root_id = (st.st_dev, st.st_ino)
     atexit.register(_remove, _root, os.getpid())  # (also if the owner file cannot be written)

@@ -309,7 +309,7 @@ def _slave_xml(files: dict[str, bytes], module: str, name: str, stamp: str):
     """pythonfmu's modelDescription (Element) and the slave's VARIABLES table."""
     prefixes = (f"_pmlm_core_{stamp}", f"_pmlm_interfaces_{stamp}", f"_pythonfmu_{stamp}",
                 f"_pmlm_fmu_{stamp}", module)
-    with tempfile.TemporaryDirectory(prefix="pmlm_fmu_") as tmp:
+    with tempfile.TemporaryDirectory(prefix="pmlm_fmu_", dir=cache.private_tmpdir()) as tmp:
         try:
             for rel, data in files.items():
                 p = Path(tmp, rel)

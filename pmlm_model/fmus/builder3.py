@@ -210,7 +210,7 @@ def _slave_class_info(files: dict[str, bytes], module: str, name: str, stamp: st
     """Import the bundled slave (as the FMU will), instantiate it once, read its states."""
     prefixes = (f"_pmlm_core_{stamp}", f"_pmlm_interfaces_{stamp}", f"_pythonfmu3_{stamp}",
                 f"_pmlm_fmu3_{stamp}", module, _module3("me", name, stamp))
-    with tempfile.TemporaryDirectory(prefix="pmlm_fmu3_") as tmp:
+    with tempfile.TemporaryDirectory(prefix="pmlm_fmu3_", dir=cache.private_tmpdir()) as tmp:
         for rel, data in files.items():
             p = Path(tmp, rel)
             p.parent.mkdir(parents=True, exist_ok=True)

@@ -44,8 +44,8 @@ import zipfile
 import zlib
 from pathlib import Path
 
-__all__ = ["UntrustedFolderError", "cache_dir", "cache_root", "private_problem", "problem",
-           "record", "trusted_dir", "verified"]
+__all__ = ["UntrustedFolderError", "cache_dir", "cache_root", "private_problem", "private_tmpdir",
+           "problem", "record", "trusted_dir", "verified"]
 
 APP_NAME = "pmlm-model"
 #: Hex digits of the source digest that name a cache folder.
@@ -138,6 +138,22 @@ def private_problem(folder: str | Path, private_from: str | Path | None = None) 
             if why is not None:
                 return f"{part} is {why}"
     return None
+
+
+def private_tmpdir() -> str:
+    """The temporary folder (TMPDIR), if no other user can change what is in it (every
+    folder on the way the user's or root's, not writable by others unless sticky): the
+    FMUs' code is run from folders made there (the build imports the slave modules,
+    runs load the unpacked FMUs). Else UntrustedFolderError naming it."""
+    import tempfile
+
+    tmp = tempfile.gettempdir()
+    why = private_problem(tmp)
+    if why is not None:
+        raise UntrustedFolderError(
+            f"the temporary folder {tmp} is not used: {why}, so another user could change "
+            "the FMU code run from there (set TMPDIR to a folder of your own)")
+    return tmp
 
 
 def _cache_relative(path: Path) -> Path | None:
