@@ -115,6 +115,22 @@ def test_a_cache_folder_others_can_write_is_refused(mode, where, says, tmp_path)
 
 
 @pytest.mark.skipif(not hasattr(os, "getuid"), reason="POSIX owners and modes")
+@pytest.mark.parametrize("command", [["build"], ["build", "--fmi", "3"],
+                                     ["build", "--no-execution-tool"]])
+def test_nothing_is_built_into_a_cache_others_can_write(command, tmp_path) -> None:
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    cache.chmod(0o777)
+    r = subprocess.run([sys.executable, "-m", "pmlm_model.cli", *command], cwd=ROOT,
+                       capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "PMLM_CACHE_DIR": str(cache)})
+    assert r.returncode == 2, r.stderr
+    err = r.stderr.splitlines()
+    assert len(err) == 1 and f"{cache} is writable by group and others" in err[0], err
+    assert list(cache.iterdir()) == []
+
+
+@pytest.mark.skipif(not hasattr(os, "getuid"), reason="POSIX owners and modes")
 def test_a_sticky_folder_above_the_cache_is_fine_and_new_folders_are_private(tmp_path) -> None:
     above = tmp_path / "above"
     above.mkdir()

@@ -172,12 +172,12 @@ def trusted_dir(folder: str | Path) -> Path:
     if _cache_relative(folder) is None or not _checked():
         return folder
     root = Path(os.path.abspath(cache_root()))
-    made = []
-    for part in (*reversed(Path(os.path.abspath(folder)).parents), Path(os.path.abspath(folder))):
+    parts = (*reversed(Path(os.path.abspath(folder)).parents), Path(os.path.abspath(folder)))
+    _refuse_untrusted(folder, next(p for p in reversed(parts) if os.path.lexists(p)), root)
+    for part in parts:  # nothing is made in a folder others could write
         if not os.path.lexists(part):
             try:
                 os.mkdir(part, 0o700)
-                made.append(part)
             except FileExistsError:
                 pass
             except OSError as exc:
@@ -186,13 +186,19 @@ def trusted_dir(folder: str | Path) -> Path:
                 raise BuildError(f"cannot create the FMU cache folder {part}: "
                                  f"{exc.strerror or exc} (set PMLM_CACHE_DIR to a writable "
                                  "folder of your own, or use --fmu-dir)") from exc
-    why = private_problem(folder, root)
+    _refuse_untrusted(folder, folder, root)
+    return folder
+
+
+def _refuse_untrusted(folder: Path, existing: Path, root: Path) -> None:
+    """UntrustedFolderError for the cache ``folder`` if another user could change what is
+    in ``existing`` (``folder`` or the deepest of its parents that exists)."""
+    why = private_problem(existing, root)
     if why is not None:
         raise UntrustedFolderError(
             f"the FMU cache {folder} is not used: {why}, so another user could change the "
             "FMUs run from it (set PMLM_CACHE_DIR to a folder only you can write, or "
             "chmod go-w a folder of yours)")
-    return folder
 
 
 def _digest_file(path: Path) -> Path | None:
