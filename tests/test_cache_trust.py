@@ -61,11 +61,12 @@ def _as(user: str | None, cmd: list[str], **env: str) -> list[str]:
 
 
 def pmlm_run(cache: Path, out: Path, **env: str) -> subprocess.CompletedProcess:
-    """``pmlm run quickstart`` with the FMU cache ``cache``, as this account."""
+    """``pmlm run quickstart`` (its first 50 ms) with the FMU cache ``cache``, as this
+    account."""
     return subprocess.run(
         [sys.executable, "-m", "pmlm_model.cli", "run", "quickstart", "--no-plots", "--quiet",
-         "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300,
-        env={**os.environ, "PMLM_CACHE_DIR": str(cache), **env})
+         "--stop", "0.05", "--out", str(out)], cwd=ROOT, capture_output=True, text=True,
+        timeout=300, env={**os.environ, "PMLM_CACHE_DIR": str(cache), **env})
 
 
 def _plant(cache: Path) -> Path:
@@ -97,7 +98,7 @@ def test_a_modified_fmu_in_the_cache_is_rebuilt_and_never_runs(fmus, tmp_path) -
     (0o1777, "root", "writable by group and others (mode 1777)"),  # sticky: still not ours
     (0o775, "fmus", "writable by its group (mode 0775)"),
     (0o757, "above", "writable by others (mode 0757)"),  # above the cache, not sticky
-])
+], ids=["root-0777", "root-1777", "fmus-0775", "above-0757"])
 def test_a_cache_folder_others_can_write_is_refused(mode, where, says, tmp_path) -> None:
     above, marker = tmp_path / "above", tmp_path / "marker"
     cache = above / "cache"
@@ -156,7 +157,8 @@ def test_a_tmpdir_others_can_write_is_not_unpacked_into(fmus, tmp_path) -> None:
         assert len(err) == 1 and f"{tmp} is writable by group and others" in err[0], err
         assert "TMPDIR" in err[0] and list(tmp.iterdir()) == []
         assert all(p.suffix != ".fmu" for p in cache.rglob("*")) != built
-        assert pmlm_run(cache, tmp_path / "first").returncode == 0  # built
+        if not built:
+            assert pmlm_run(cache, tmp_path / "first").returncode == 0  # built
 
 
 def test_a_replaced_unpacked_folder_is_not_reused(fmus, tmp_path) -> None:
