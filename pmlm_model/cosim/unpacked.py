@@ -120,9 +120,12 @@ def _folder() -> str:
 
 
 def _mine(st: os.stat_result) -> bool:
-    """A folder of this user that nobody else can enter (mode 0700 as mkdtemp makes it)."""
+    """A folder of this user that nobody else can enter (mode 0700 as mkdtemp makes it;
+    where there are no POSIX owners, any folder)."""
+    if not hasattr(os, "getuid"):
+        return stat.S_ISDIR(st.st_mode)
     return (stat.S_ISDIR(st.st_mode) and stat.S_IMODE(st.st_mode) & 0o077 == 0
-            and st.st_uid == getattr(os, "getuid", lambda: st.st_uid)())
+            and st.st_uid == os.getuid())
 
 
 def _intact() -> bool:
