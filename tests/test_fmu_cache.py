@@ -1,7 +1,7 @@
 """The per-user FMU cache (corrupt, stale or changed-since-built files rebuilt, FMI 2.0
-and 3.0; concurrent builds) and the
-documentation/ folder each FMU carries (what it needs, its variables), with the
-Python versions externalDependencies.txt claims run through a C host."""
+and 3.0; concurrent builds) and the documentation/ folder each FMU carries (what it
+needs, its variables), with the Python versions externalDependencies.txt claims run
+through a C host."""
 
 from __future__ import annotations
 
