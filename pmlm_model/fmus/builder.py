@@ -486,11 +486,11 @@ def _build_one(name: str, digest: str, dest: Path, needs_execution_tool: bool = 
         problems = validate_fmu(str(tmp))
         if problems:
             raise BuildError(f"{name}.fmu fails fmpy validation:\n  " + "\n  ".join(problems))
+        cache.record(path, data)  # its SHA-256 if in the cache, before it is in place
         os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
-    cache.record(path)  # its SHA-256, if in the cache (verified before reuse)
     return path
 
 

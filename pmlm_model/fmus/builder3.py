@@ -368,11 +368,11 @@ def _build_one3(kind: str, name: str, digest: str, dest: Path) -> Path:
         if problems:
             raise _b.BuildError(f"{name}.fmu (FMI 3.0 {kind}) fails fmpy validation:\n  "
                                 + "\n  ".join(problems))
+        cache.record(path, data)  # its SHA-256 if in the cache, before it is in place
         os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
-    cache.record(path)  # its SHA-256, if in the cache (verified before reuse)
     return path
 
 

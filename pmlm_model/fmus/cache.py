@@ -214,9 +214,10 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def record(path: str | Path) -> None:
-    """Record the SHA-256 of the FMU just built at ``path`` (in the cache; elsewhere
-    nothing is recorded), in a folder only the current user can write."""
+def record(path: str | Path, data: bytes) -> None:
+    """Record the SHA-256 of ``data``, the FMU about to be moved to ``path`` (in the
+    cache; elsewhere nothing is recorded), in a folder only the current user can write.
+    Called before the move, so that no reader sees the new file without its record."""
     path = Path(path)
     rec = _digest_file(path)
     if rec is None or not _checked():
@@ -227,7 +228,7 @@ def record(path: str | Path) -> None:
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
     try:
         with os.fdopen(fd, "w", encoding="ascii") as fh:
-            fh.write(_sha256(path) + "\n")
+            fh.write(hashlib.sha256(data).hexdigest() + "\n")
         os.replace(tmp, rec)
     finally:
         tmp.unlink(missing_ok=True)
