@@ -279,8 +279,9 @@ def verified(path: str | Path) -> str | None:
 
 def problem(path: Path, guid: str) -> str | None:
     """Why ``path`` is not the FMU with this GUID ("missing", a corrupt zip, another
-    GUID; in the cache also ``verified``'s reasons), or None if it is (every member's
-    CRC checked, once per process while the file does not change)."""
+    GUID; in the cache also ``verified``'s reasons), or None if it is (once per process
+    while the file does not change). Every member's CRC is checked, except in a file
+    of the cache with the SHA-256 recorded at build: its bytes are those built."""
     try:
         st = path.stat()
     except OSError:
@@ -288,20 +289,22 @@ def problem(path: Path, guid: str) -> str | None:
     if not path.is_file():
         return "missing"
     key = (str(path.resolve()), st.st_size, st.st_mtime_ns, st.st_ino, guid)
-    if key not in _SOUND:
-        try:
-            with zipfile.ZipFile(path) as zf:
-                bad = zf.testzip()
-                if bad is not None:
-                    return f"corrupt (bad CRC in {bad})"
-                head = zf.read("modelDescription.xml")[:4000]
-        except KeyError:
-            return "corrupt (no modelDescription.xml)"
-        except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
-            return f"corrupt ({exc})"
-        m = _GUID_RE.search(head)
-        got = m.group(1).decode(errors="replace") if m else None
-        if got != guid:
-            return f"stale (GUID {got}, expected {guid} for the current sources)"
-        _SOUND.add(key)
+    if key in _SOUND:
+        return verified(path)
+    built = _checked() and _digest_file(path) is not None and verified(path) is None
+    try:
+        with zipfile.ZipFile(path) as zf:
+            bad = None if built else zf.testzip()
+            if bad is not None:
+                return f"corrupt (bad CRC in {bad})"
+            head = zf.read("modelDescription.xml")[:4000]
+    except KeyError:
+        return "corrupt (no modelDescription.xml)"
+    except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        return f"corrupt ({exc})"
+    m = _GUID_RE.search(head)
+    got = m.group(1).decode(errors="replace") if m else None
+    if got != guid:
+        return f"stale (GUID {got}, expected {guid} for the current sources)"
+    _SOUND.add(key)
     return verified(path)
