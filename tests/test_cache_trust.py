@@ -145,6 +145,29 @@ def test_a_sticky_folder_above_the_cache_is_fine_and_new_folders_are_private(tmp
 
 
 @pytest.mark.skipif(not hasattr(os, "getuid"), reason="POSIX owners and modes")
+def test_a_cache_root_that_is_a_symlink_is_judged_by_where_it_leads(tmp_path, monkeypatch) -> None:
+    from pmlm_model.fmus import cache
+
+    mine, open_ = tmp_path / "mine", tmp_path / "open"
+    mine.mkdir(mode=0o700)
+    open_.mkdir()
+    open_.chmod(0o777)
+    (open_ / "target").mkdir(mode=0o700)
+    link = tmp_path / "link"
+    for target, refused in ((mine, None), (open_ / "target", f"{open_} is writable by")):
+        link.unlink(missing_ok=True)
+        link.symlink_to(target)
+        monkeypatch.setenv("PMLM_CACHE_DIR", str(link))
+        folder = link / "fmus" / "0123456789abcdef"
+        if refused is None:
+            assert cache.trusted_dir(folder) == folder and (target / "fmus").is_dir()
+        else:
+            with pytest.raises(cache.UntrustedFolderError, match=refused):
+                cache.trusted_dir(folder)
+            assert list((open_ / "target").iterdir()) == []
+
+
+@pytest.mark.skipif(not hasattr(os, "getuid"), reason="POSIX owners and modes")
 def test_a_tmpdir_others_can_write_is_not_unpacked_into(fmus, tmp_path) -> None:
     tmp = tmp_path / "tmp"
     tmp.mkdir()
