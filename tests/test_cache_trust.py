@@ -132,6 +132,17 @@ def test_nothing_is_built_into_a_cache_others_can_write(command, tmp_path) -> No
 
 
 @pytest.mark.skipif(not hasattr(os, "getuid"), reason="POSIX owners and modes")
+def test_a_cache_folder_that_cannot_be_made_is_named(tmp_path) -> None:
+    (tmp_path / "file").write_text("not a folder")
+    r = pmlm_run(tmp_path / "file" / "cache", tmp_path / "out")
+    assert r.returncode == 1, r.stderr
+    err = r.stderr.splitlines()
+    assert err == [f"pmlm: error: cannot create the FMU cache folder {tmp_path / 'file'}: a "
+                   "file is in the way (set PMLM_CACHE_DIR to a writable folder of your own, "
+                   "or use --fmu-dir)"], err
+
+
+@pytest.mark.skipif(not hasattr(os, "getuid"), reason="POSIX owners and modes")
 def test_a_sticky_folder_above_the_cache_is_fine_and_new_folders_are_private(tmp_path) -> None:
     above = tmp_path / "above"
     above.mkdir()

@@ -111,11 +111,11 @@ def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
             raise
         from ..cosim.unpacked import UnpackError
         from ..fmus.builder import BuildError
-        from ..fmus.cache import UntrustedFolderError
+        from ..fmus.cache import CacheWriteError, UntrustedFolderError
 
         if isinstance(exc, UntrustedFolderError):  # a folder others could write: not used
             return bad_input(exc)
-        if isinstance(exc, (BuildError, UnpackError)):  # said clearly where they arise
+        if isinstance(exc, (BuildError, CacheWriteError, UnpackError)):  # said where they arise
             error(exc)
             return EXIT_FAIL
         error(f"unexpected {type(exc).__name__}: {exc} (pmlm --debug ... shows the traceback)")

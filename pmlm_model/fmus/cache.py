@@ -44,8 +44,8 @@ import zipfile
 import zlib
 from pathlib import Path
 
-__all__ = ["UntrustedFolderError", "cache_dir", "cache_root", "private_problem", "private_tmpdir",
-           "problem", "record", "trusted_dir", "verified"]
+__all__ = ["CacheWriteError", "UntrustedFolderError", "cache_dir", "cache_root",
+           "private_problem", "private_tmpdir", "problem", "record", "trusted_dir", "verified"]
 
 APP_NAME = "pmlm-model"
 #: Hex digits of the source digest that name a cache folder.
@@ -63,6 +63,10 @@ _VERIFIED: set[tuple] = set()
 
 class UntrustedFolderError(Exception):
     """A folder that another user owns or could write to (or replace): never used."""
+
+
+class CacheWriteError(OSError):
+    """A cache folder could not be created: the message names it and what to do."""
 
 
 def cache_root() -> Path:
@@ -167,25 +171,24 @@ def trusted_dir(folder: str | Path) -> Path:
     docstring); a folder outside the cache is returned as it is.
 
     Raises UntrustedFolderError if another user could change what is in it, and
-    BuildError if it cannot be created."""
+    CacheWriteError if it cannot be created."""
     folder = Path(folder)
     if _cache_relative(folder) is None or not _checked():
         return folder
     root = Path(os.path.abspath(cache_root()))
     parts = (*reversed(Path(os.path.abspath(folder)).parents), Path(os.path.abspath(folder)))
-    _refuse_untrusted(folder, next(p for p in reversed(parts) if os.path.lexists(p)), root)
+    _refuse_untrusted(folder, next(p for p in reversed(parts) if os.path.isdir(p)), root)
     for part in parts:  # nothing is made in a folder others could write
-        if not os.path.lexists(part):
-            try:
-                os.mkdir(part, 0o700)
-            except FileExistsError:
-                pass
-            except OSError as exc:
-                from .builder import BuildError
-
-                raise BuildError(f"cannot create the FMU cache folder {part}: "
-                                 f"{exc.strerror or exc} (set PMLM_CACHE_DIR to a writable "
-                                 "folder of your own, or use --fmu-dir)") from exc
+        if os.path.isdir(part):
+            continue
+        try:
+            os.mkdir(part, 0o700)
+        except OSError as exc:
+            if not os.path.isdir(part):  # (else made meanwhile by another process)
+                why = "a file is in the way" if os.path.lexists(part) else exc.strerror or exc
+                raise CacheWriteError(f"cannot create the FMU cache folder {part}: {why} (set "
+                                      "PMLM_CACHE_DIR to a writable folder of your own, or use "
+                                      "--fmu-dir)") from exc
     _refuse_untrusted(folder, folder, root)
     return folder
 
