@@ -225,8 +225,11 @@ def _unexpected(exc: Exception, debug: bool) -> int:
         raise exc
     from ..cosim.unpacked import UnpackError
     from ..fmus.builder import BuildError
+    from ..fmus.cache import CacheWriteError, UntrustedFolderError
 
-    if isinstance(exc, (BuildError, UnpackError)):  # said clearly where they arise
+    if isinstance(exc, UntrustedFolderError):  # a folder others could write: not used
+        return bad_input(exc)
+    if isinstance(exc, (BuildError, CacheWriteError, UnpackError)):  # said where they arise
         error(exc)
         return EXIT_FAIL
     error(f"unexpected {type(exc).__name__}: {exc} (pmlm --debug ... shows the traceback)")

@@ -46,6 +46,7 @@ from xml.etree import ElementTree as ET
 
 from ..interfaces import BASE_UNITS, INTERFACES, OUTPUT, PARAMETER, UNIT_DEFINITIONS
 from ..interfaces.text import bound_text, equations, real_text, start_text
+from . import cache
 
 __all__ = [
     "FMU_NAMES",
@@ -308,7 +309,7 @@ def _slave_xml(files: dict[str, bytes], module: str, name: str, stamp: str):
     """pythonfmu's modelDescription (Element) and the slave's VARIABLES table."""
     prefixes = (f"_pmlm_core_{stamp}", f"_pmlm_interfaces_{stamp}", f"_pythonfmu_{stamp}",
                 f"_pmlm_fmu_{stamp}", module)
-    with tempfile.TemporaryDirectory(prefix="pmlm_fmu_") as tmp:
+    with tempfile.TemporaryDirectory(prefix="pmlm_fmu_", dir=cache.private_tmpdir()) as tmp:
         try:
             for rel, data in files.items():
                 p = Path(tmp, rel)
@@ -485,6 +486,7 @@ def _build_one(name: str, digest: str, dest: Path, needs_execution_tool: bool = 
         problems = validate_fmu(str(tmp))
         if problems:
             raise BuildError(f"{name}.fmu fails fmpy validation:\n  " + "\n  ".join(problems))
+        cache.record(path, data)  # its SHA-256 if in the cache, before it is in place
         os.replace(tmp, path)
     finally:
         if tmp.exists():
@@ -528,6 +530,7 @@ def build_fmus(names: list[str] | None = None, dest: str | Path | None = None,
         dest = Path(dest)
     else:
         dest = default_dest() if needs_execution_tool else default_dest() / "no-execution-tool"
+    cache.trusted_dir(dest)  # the cache: made private, refused if others could write there
     dest.mkdir(parents=True, exist_ok=True)
     digest = source_stamp()
     return [_build_one(n, digest, dest, needs_execution_tool) for n in names]
@@ -562,7 +565,7 @@ def ensure_fmus(dest: str | Path | None = None) -> dict[str, Path]:
 
     digest = source_stamp()
     user_folder = dest is not None
-    dest = Path(dest) if dest is not None else cache_dir(digest)
+    dest = cache.trusted_dir(Path(dest) if dest is not None else cache_dir(digest))
     out = {}
     stale = []
     for n in FMU_NAMES:
