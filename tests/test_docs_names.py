@@ -1,0 +1,182 @@
+"""The names README.md and docs/*.md give exist: every module path (on disk), every
+dotted module or attribute (importable), every ``pmlm`` command and every ``--option``
+written after a command (in the ``pmlm`` parser itself), so that a rename cannot leave the
+docs behind."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import re
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from pmlm_model.cli import make_parser
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+#: a path inside the repository's source folders (``<fmu>`` and ``*`` stand for any name)
+PATH = re.compile(r"(?<![\w/.-])(?:pmlm_model|fmu_src|tests|benchmarks|scenarios|docs)/"
+                  r"[\w./*<>-]*")
+#: a dotted module name, possibly ending in an attribute (pmlm_model.fmus.builder.build_fmus)
+DOTTED = re.compile(r"(?<![\w/.-])pmlm_model(?:\.\w+)+")
+#: the command (and what follows it on the line) in code: ``pmlm run X --out D``
+COMMAND = re.compile(r"(?:^|[\s/`(])pmlm((?: +(?:[\w.<>\[\]|=,:+*/~-]+|\.\.\.))+)")
+OPTION = re.compile(r"(?<![\w-])--[a-z][\w-]*")
+
+
+def _code(text: str) -> Iterator[tuple[int, str]]:
+    """(line number, code) of every inline code span and code-block line; a code-block
+    line that starts with ``[`` or ``--`` continues the command of the line before."""
+    fenced = False
+    previous = ""
+    for number, line in enumerate(text.splitlines(), 1):
+        if line.lstrip().startswith("```"):
+            fenced = not fenced
+            continue
+        if fenced or line.startswith("    "):
+            stripped = line.strip()
+            if stripped.startswith(("[", "--")) and previous:
+                previous = f"{previous} {stripped}"
+            else:
+                previous = stripped
+            yield number, previous
+            continue
+        previous = ""
+        for span in re.findall(r"`([^`]+)`", line):
+            yield number, span
+
+
+def _commands() -> dict[str, argparse.ArgumentParser]:
+    """Each ``pmlm`` subcommand (aliases too) and its parser."""
+    parser = make_parser()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    raise AssertionError("pmlm has no subcommands")
+
+
+def _options(parser: argparse.ArgumentParser) -> set[str]:
+    return {o for a in parser._actions for o in a.option_strings}
+
+
+def _sub(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    return {}
+
+
+def _where(page: Path, number: int) -> str:
+    return f"{page.relative_to(ROOT)}:{number}"
+
+
+def _path_exists(name: str) -> bool:
+    pattern = re.sub(r"<[^>]*>|\.\.\.", "*", name).rstrip(".,:;")
+    if "*" in pattern:
+        return any(ROOT.glob(pattern.rstrip("/")))
+    return (ROOT / pattern).exists()
+
+
+def _dotted_exists(name: str) -> bool:
+    """A module, or an attribute of the longest importable module prefix."""
+    parts = name.split(".")
+    for cut in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:cut]))
+        except ModuleNotFoundError:
+            continue
+        for attr in parts[cut:]:
+            if not hasattr(obj, attr):
+                return False
+            obj = getattr(obj, attr)
+        return True
+    return False
+
+
+def _stale_paths() -> list[str]:
+    stale = []
+    for page in PAGES:
+        for number, line in enumerate(page.read_text(encoding="utf-8").splitlines(), 1):
+            stale += [f"{_where(page, number)}: {m} does not exist" for m in PATH.findall(line)
+                      if not _path_exists(m)]
+            stale += [f"{_where(page, number)}: {m} cannot be imported"
+                      for m in DOTTED.findall(line) if not _dotted_exists(m)]
+    return stale
+
+
+def _stale_commands() -> list[str]:
+    commands = _commands()
+    top = _options(make_parser())
+    stale = []
+    for page in PAGES:
+        for number, code in _code(page.read_text(encoding="utf-8")):
+            for match in COMMAND.finditer(code):
+                words = match.group(1).split()
+                while words and words[0] in top:
+                    words.pop(0)
+                if not words or not re.fullmatch(r"[a-z][\w-]*", words[0]):
+                    continue  # `pmlm --debug ...`, `pmlm ...`
+                name, *rest = words
+                parser = commands.get(name)
+                if parser is None:
+                    stale.append(f"{_where(page, number)}: pmlm {name}: no such command")
+                    continue
+                sub = _sub(parser)
+                if sub and rest and rest[0] in sub:
+                    parser = sub[rest.pop(0)]
+                known = _options(parser) | top
+                stale += [f"{_where(page, number)}: pmlm {name} has no option {option}"
+                          for option in OPTION.findall(" ".join(rest)) if option not in known]
+    return stale
+
+
+def _stale_bare_options() -> list[str]:
+    """An option in a code span of its own (``--force``) is an option of some ``pmlm``
+    command, or of another program a code line of the same page runs with it."""
+    commands = _commands()
+    known = _options(make_parser())
+    for parser in commands.values():
+        known |= _options(parser)
+        for sub in _sub(parser).values():
+            known |= _options(sub)
+    stale = []
+    for page in PAGES:
+        code = list(_code(page.read_text(encoding="utf-8")))
+        foreign = {o for _, line in code if re.match(r"[^-\s]", line) and
+                   not COMMAND.search(line) for o in OPTION.findall(line)}
+        stale += [f"{_where(page, number)}: no pmlm command has the option {option}"
+                  for number, span in code if span.startswith("--")
+                  for option in OPTION.findall(span) if option not in known | foreign]
+    return stale
+
+
+def test_module_paths_exist() -> None:
+    stale = _stale_paths()
+    assert not stale, "names in the docs that the code no longer has:\n" + "\n".join(stale)
+
+
+def test_commands_and_options_exist() -> None:
+    stale = _stale_commands() + _stale_bare_options()
+    assert not stale, "commands or options the pmlm parser does not have:\n" + "\n".join(stale)
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    ("see `pmlm_model/cosim/no_such_module.py`", "pmlm_model/cosim/no_such_module.py"),
+    ("see pmlm_model.cosim.no_such_module", "pmlm_model.cosim.no_such_module"),
+    ("    pmlm run X --no-such-option", "pmlm run has no option --no-such-option"),
+    ("`pmlm no-such-command`", "pmlm no-such-command: no such command"),
+    ("with `--no-such-option`", "no pmlm command has the option --no-such-option"),
+])
+def test_a_stale_name_is_found(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, text: str,
+                               expected: str) -> None:
+    """The checks find what they look for (a page naming what does not exist)."""
+    page = tmp_path / "page.md"
+    page.write_text(f"# A page\n\n{text}\n", encoding="utf-8")
+    monkeypatch.setitem(globals(), "PAGES", [page])
+    monkeypatch.setitem(globals(), "ROOT", tmp_path)
+    found = "\n".join(_stale_paths() + _stale_commands() + _stale_bare_options())
+    assert expected in found
