@@ -14,6 +14,7 @@ import errno
 import os
 import signal
 import sys
+import textwrap
 from collections.abc import Sequence
 
 from . import (
@@ -41,23 +42,55 @@ from .common import (
     to_stderr,
 )
 
-#: The command modules, in the order ``pmlm --help`` lists them.
+#: The command modules (each registers its commands).
 COMMANDS = (run, scenarios, build, verify, crosscheck, report, guarantee, interop, container,
             campaign)
+
+#: ``pmlm --help``'s commands, grouped by what a user does (README.md has the same groups).
+GROUPS = (
+    ("run and check", ("list", "scenario", "run", "check", "reference", "compare",
+                       "guarantee", "stability")),
+    ("build and export FMUs", ("build", "export-ssp", "container", "interop")),
+    ("verify in CI", ("verify", "crosscheck")),
+    ("campaigns and sweeps", ("campaign", "sweep")),
+    ("project maintenance (rewrite this repository's docs)", ("report", "campaign-report")),
+)
+
+
+def _grouped(sub: argparse._SubParsersAction) -> str:
+    """The epilog of ``pmlm --help``: each group's commands with their one-line help."""
+    shown = {a.dest: (a.metavar or a.dest, a.help or "") for a in sub._choices_actions}
+    lines = []
+    for title, names in GROUPS:
+        lines.append(f"{title}:")
+        for name in names:
+            label, text = shown[name]
+            wrapped = textwrap.wrap(text, 79 - 22, break_on_hyphens=False)
+            if len(label) > 18:
+                lines.append(f"  {label}")
+            else:
+                lines.append(f"  {label:<18}  {wrapped.pop(0) if wrapped else ''}")
+            lines += [" " * 22 + more for more in wrapped]
+        lines.append("")
+    return "\n".join([*lines, "pmlm COMMAND --help: the options of a command."])
 
 
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="pmlm",
-        description="Robust bounded control of a permanent magnet linear motor (Zhen et al., "
-                    "IEEE Access 2022) as FMI 2.0 co-simulation. Exit codes: 0 passed, 1 a run "
-                    "stopped or a check failed, 2 bad input, 141 the reader of the output "
-                    "left (a closed pipe).")
+        prog="pmlm", usage="pmlm [-h] [--debug] COMMAND ...",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Robust bounded control of a permanent magnet linear motor (Zhen et al.,\n"
+                    "IEEE Access 2022) as FMI 2.0 and 3.0 FMUs, co-simulation and Model\n"
+                    "Exchange, with a co-simulation master and a monolithic reference.\n\n"
+                    "Exit codes: 0 passed, 1 a run stopped or a check failed, 2 bad input,\n"
+                    "141 the reader of the output left (a closed pipe).")
     parser.add_argument("--debug", action="store_true",
                         help="show the traceback of an unexpected error")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", prog="pmlm",
+                                help=argparse.SUPPRESS)
     for module in COMMANDS:
         module.register(sub)
+    parser.epilog = _grouped(sub)
     return parser
 
 
