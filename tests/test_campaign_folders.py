@@ -205,3 +205,64 @@ def test_a_killed_campaign_folder_is_still_its_own_and_resumes(tmp_path, fmu_dir
                  "--quiet", "--fmu-dir", fmu_dir]) == 0
     assert _without_wall((out / "samples.csv").read_text()) == \
         _without_wall((whole / "samples.csv").read_text())
+
+
+def _resume(out: Path, fmu_dir: str, *extra: str) -> list[str]:
+    return ["campaign", "--resume", str(out), "--workers", "0", "--no-plots", "--quiet",
+            "--fmu-dir", fmu_dir, *extra]
+
+
+def test_resume_refuses_what_would_mix_two_campaigns(tmp_path, fmu_dir, capsys) -> None:
+    """A changed scenario file, [campaign] table or FMUs, a sample-defining option other
+    than the recorded one, fewer samples than done: exit 2 naming it, samples.csv as it
+    was; the options equal to the recorded ones are accepted."""
+    import json
+
+    sc = tmp_path / "sine.toml"
+    text = Path(CAMPAIGN).read_text()
+    sc.write_text(text)
+    out = tmp_path / "c"
+    assert main(["campaign", str(sc), *SMALL, "--out", str(out), "--fmu-dir", fmu_dir]) == 0
+    capsys.readouterr()
+    before = (out / "samples.csv").read_bytes()
+
+    def refused(*extra: str) -> str:
+        assert main(_resume(out, fmu_dir, *extra)) == 2
+        err = capsys.readouterr().err
+        assert len(err.splitlines()) == 1, err
+        assert (out / "samples.csv").read_bytes() == before
+        return err
+
+    for old, new in (("Kp = 120.0", "Kp = 150.0"),  # the scenario's content
+                     ('"plant.dm_amp" = { uniform = [-5.0, 5.0] }',  # the [campaign] table
+                      '"plant.dm_amp" = { uniform = [-4.0, 5.0] }')):
+        assert old in text
+        sc.write_text(text.replace(old, new))
+        err = refused("--samples", "3")
+        assert f"the content of {sc}" in err and "changed since" in err, err
+    sc.write_text(text)
+    for opt, value in (("--stop", "5.6"), ("--algorithm", "jacobi"), ("--step", "0.0002"),
+                       ("--max-steps", "7")):
+        err = refused(opt, value, "--samples", "3")
+        assert f"with {opt} {value}" in err and "cannot change its samples" in err, err
+    err = refused("--stop", "5.6", "--algorithm", "jacobi")  # each one named
+    assert "with --stop 5.6, --algorithm jacobi" in err and "(--stop 5.505, no --algorithm)" \
+        in err, err
+    err = refused("--samples", "1")  # 2 done: --resume keeps them
+    assert "--samples: expected at least 2" in err and "holds 2 finished samples" in err, err
+    record = (out / "campaign.json").read_text()
+    summ = json.loads(record)
+    summ["invocation"]["fmus_sha256"] = "0" * 64  # as if another build ran the samples
+    (out / "campaign.json").write_text(json.dumps(summ))
+    err = refused("--samples", "3")
+    assert "the FMUs" in err and "changed since" in err, err
+    summ["invocation"].pop("fmus_sha256")  # a folder of an older pmlm-model
+    (out / "campaign.json").write_text(json.dumps(summ))
+    err = refused("--samples", "3")
+    assert "records no fmus_sha256" in err, err
+    # the recorded values given again change nothing: the third sample runs
+    (out / "campaign.json").write_text(record)
+    assert json.loads(record)["invocation"]["stop"] == 5.505
+    assert main(_resume(out, fmu_dir, "--stop", "5.505", "--samples", "3")) == 0
+    lines = (out / "samples.csv").read_bytes().splitlines(keepends=True)
+    assert len(lines) == 4 and b"".join(lines[:3]) == before

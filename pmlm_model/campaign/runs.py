@@ -30,7 +30,7 @@ from .spec import (
     to_sets,
     ultimate_window_start,
 )
-from .tasks import RESULT_KEYS, execute, stream
+from .tasks import RESULT_KEYS, ClusterError, execute, stream
 
 
 def _paths(fmus: dict[str, Path]) -> dict[str, str]:
@@ -151,8 +151,12 @@ def run_drawn(sc: Scenario, spec: CampaignSpec, drawn: Iterable, seed: int,
             journal.add({"sample": i, **flatten(s), **deviations(s, sc, spec), **r})
 
         wall = time.perf_counter()
-        complete = stream(items(), sc, _paths(fmus), add, workers, scheduler, progress,
-                          spec.settle, desc=sc.name, total=total)
+        lost = None
+        try:
+            complete = stream(items(), sc, _paths(fmus), add, workers, scheduler, progress,
+                              spec.settle, desc=sc.name, total=total)
+        except ClusterError as exc:  # the finished rows are summarised, then it is said
+            complete, lost = False, exc
         wall = time.perf_counter() - wall
     except BaseException:
         journal.close()  # what was appended stays: --resume continues from it
@@ -162,7 +166,11 @@ def run_drawn(sc: Scenario, spec: CampaignSpec, drawn: Iterable, seed: int,
     params = [k for k in journal.header if k not in RESULT_KEYS and k != "sample"]
     summ = campaign_summary(sc, spec, rows, params, seed, workers, scheduler, wall)
     summ.update(samples_requested=total, interrupted=not complete, **base)
+    if lost is not None:
+        summ["stopped_by"], lost.finished = str(lost), len(rows)
     write_json(out / "campaign.json", summ)
+    if lost is not None:
+        raise lost
     if plots and complete:
         plot_campaign(rows, summ, out)
     return summ, rows

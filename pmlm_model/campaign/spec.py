@@ -237,6 +237,17 @@ def campaign_scenario(sc: Scenario, spec: CampaignSpec) -> Scenario:
     return sc
 
 
+def scenario_digest(sc: Scenario, spec: CampaignSpec) -> str:
+    """SHA-256 of what defines a campaign's samples: the scenario as its samples run it
+    (file content, overrides, window; not its path or memory budget) and the
+    [campaign] table (not the defaults of --samples, --seed, --versus)."""
+    import hashlib
+
+    run = replace(sc, source="", experiment=replace(sc.experiment, max_memory=0.0))
+    table = replace(spec, samples=None, seed=None, versus=None)
+    return hashlib.sha256(repr((run, table)).encode()).hexdigest()
+
+
 def draw_sample(sc: Scenario, spec: CampaignSpec, seed: int, index: int) -> dict[str, Any]:
     """Sample ``index`` alone, the same as ``draw_samples(sc, spec, n, seed)[index]``
     for every n > index."""

@@ -2,10 +2,19 @@
 
 What a task needs travels with it, so a worker shares no file with the client: the
 scenario as data (a picklable ``Scenario``) and the FMUs as bytes (``FmuBundle``,
-content-addressed by the SHA-256 of their bytes). ``execute`` scatters the bundle
-once to every worker (``client.scatter(broadcast=True)``); each worker process
-writes the FMUs once into its own temporary folder and reuses them for every task
-(``FmuBundle.paths``). The workers need pmlm-model installed, nothing else.
+content-addressed by the SHA-256 of their bytes). Every task carries the bundle
+(about 0.5 MB), so nothing a task needs lives only on a worker: a worker that dies
+and is restarted (by its nanny, or a new one) gets it with its next task. Each
+worker process writes the FMUs once into its own temporary folder and reuses them
+for every task (``FmuBundle.paths``). The workers need pmlm-model installed,
+nothing else.
+
+Lost workers: a task whose worker died is run again by the scheduler on another (or
+the restarted) worker, up to ``distributed.scheduler.allowed-failures`` times (3 by
+default), so its row is that of an uninterrupted run; a sample that killed its
+workers that often (it passes the memory limit each time, say) is a failed row
+whose error says so. A lost scheduler raises ``ClusterError`` after the rows
+finished by then were handed over (``--resume`` continues).
 
 ``stream`` hands each row to its caller as the sample finishes (the campaign
 appends it to samples.csv at once) and keeps only a few tasks in flight, so the
@@ -35,11 +44,23 @@ import numpy as np
 
 from ..analysis.metrics import ultimate_error
 from ..cosim.catalog import CONTROLLER
+from ..cosim.errors import ScenarioError
 from ..cosim.interrupt import REQUESTED
 from ..cosim.scenario import Scenario
 
 #: Seconds between looks at the stop request while waiting for Dask tasks.
 POLL_S = 0.2
+#: Seconds to wait for a scheduler to answer (a closed port is refused at once; a
+#: scheduler that went away is given up after this long).
+CONNECT_S = 5.0
+
+
+class ClusterError(RuntimeError):
+    """The Dask cluster cannot go on (its scheduler is gone): the message says which."""
+
+    #: samples finished before (set by the campaign that stopped)
+    finished: int = 0
+
 
 #: Columns of every result row after the sampled parameters.
 RESULT_KEYS = ("passed", "completed", "y_max", "y_min", "margin", "maxe", "rmse",
@@ -165,24 +186,85 @@ def _worker_version() -> str:
 
 
 def _check_workers(client: Any, scheduler: str | None) -> None:
-    """Wait for a worker; warn (stderr) about workers with another pmlm-model version."""
+    """Wait for a worker; refuse a worker without pmlm-model (ScenarioError naming it),
+    warn (stderr) about workers with another pmlm-model version."""
     if not client.scheduler_info().get("workers"):
         print(f"pmlm: waiting for a worker to join {scheduler} (dask worker {scheduler})",
               file=sys.stderr, flush=True)
         client.wait_for_workers(1)
+    check_packages(client, scheduler)
+
+
+def check_packages(client: Any, scheduler: str | None) -> None:
+    """ScenarioError naming the first worker that cannot import pmlm-model (a task
+    could not even be read there); a warning for workers of another version."""
     from .. import __version__
 
-    try:
-        versions = client.run(_worker_version)
-    except Exception as exc:  # e.g. pmlm_model not importable on a worker
-        print(f"pmlm: warning: cannot ask the workers for their pmlm-model version "
-              f"({type(exc).__name__}: {exc}); every worker needs pmlm-model installed",
-              file=sys.stderr)
-        return
+    versions = client.run(_worker_version, on_error="return")
+    bad = {w: v for w, v in versions.items() if isinstance(v, BaseException)}
+    if bad:
+        w, exc = sorted(bad.items())[0]
+        raise ScenarioError("command line", f"--scheduler {scheduler}",
+                            f"workers with pmlm-model {__version__} installed",
+                            f"worker {w} cannot import it: {type(exc).__name__}: {exc}")
     other = {w: v for w, v in versions.items() if v != __version__}
     if other:
         print(f"pmlm: warning: workers with another pmlm-model version than {__version__}: "
               + ", ".join(f"{w} ({v})" for w, v in sorted(other.items())), file=sys.stderr)
+
+
+def connect(scheduler: str) -> Any:
+    """A dask.distributed Client of ``scheduler``; ScenarioError (one line naming the
+    address) if nothing answers there within CONNECT_S seconds."""
+    import socket
+
+    from distributed import Client
+    from distributed.comm import parse_address, parse_host_port
+
+    try:
+        proto, loc = parse_address(scheduler)
+        if proto == "tcp":  # a closed port is refused at once: say so without retrying
+            socket.create_connection(parse_host_port(loc), timeout=CONNECT_S).close()
+        return Client(scheduler, timeout=CONNECT_S)
+    except Exception as exc:  # OSError, TimeoutError, ValueError of a malformed address
+        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ScenarioError("command line", "--scheduler", "the address of a running dask "
+                            "scheduler (tcp://HOST:PORT)",
+                            f"{scheduler} ({why[:200]})") from None
+
+
+def check_scheduler(scheduler: str) -> None:
+    """Before anything runs: the scheduler answers and its workers have pmlm-model
+    (ScenarioError otherwise)."""
+    with _quiet_dask():
+        client = connect(scheduler)
+        try:
+            if client.scheduler_info().get("workers"):
+                check_packages(client, scheduler)
+        finally:
+            client.close(timeout=2)
+
+
+class _quiet_dask:
+    """Silence dask.distributed's own log lines in this process (a lost scheduler logs
+    tracebacks): the campaign says what happened in its own words."""
+
+    NAMES = ("distributed", "tornado", "asyncio")
+
+    def __enter__(self) -> None:
+        import logging
+
+        import distributed  # noqa: F401 - its loggers (dask's config sets their levels)
+
+        names = [n for n in list(logging.root.manager.loggerDict)
+                 if n.partition(".")[0] in self.NAMES] + list(self.NAMES)
+        self.levels = [(lg, lg.level) for lg in map(logging.getLogger, set(names))]
+        for lg, _ in self.levels:
+            lg.setLevel(logging.CRITICAL + 1)
+
+    def __exit__(self, *exc: object) -> None:
+        for lg, level in self.levels:
+            lg.setLevel(level)
 
 
 def _failed_row(message: str) -> dict[str, Any]:
@@ -252,37 +334,51 @@ def stream(items: Iterable[tuple[int, list[str]]], sc: Scenario, fmu_paths: dict
 def _stream_dask(items: Iterable[tuple[int, list[str]]], sc: Scenario,
                  fmu_paths: dict[str, str], done: Callable[[int, dict[str, Any]], None],
                  workers: int, scheduler: str | None, settle: float | None) -> bool:
+    with _quiet_dask():
+        return _stream_on(items, sc, fmu_paths, done, workers, scheduler, settle)
+
+
+def _lost(client: Any) -> bool:
+    """Whether the client lost its scheduler (it reconnects, or gave up)."""
+    return client.status not in ("running", "newly-created")
+
+
+def _stream_on(items: Iterable[tuple[int, list[str]]], sc: Scenario,
+               fmu_paths: dict[str, str], done: Callable[[int, dict[str, Any]], None],
+               workers: int, scheduler: str | None, settle: float | None) -> bool:
     import logging
 
     from distributed import Client, LocalCluster, wait
 
     bundle = FmuBundle.from_paths(fmu_paths)
     if scheduler:
-        cluster, client = None, Client(scheduler)
+        cluster, client = None, connect(scheduler)
     else:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=":0", silence_logs=logging.ERROR,
                                preload=["pmlm_model.campaign.worker_setup"])
         client = Client(cluster)
+    where = scheduler or "the local cluster"
     pending: dict[Any, int] = {}
     try:
         _check_workers(client, scheduler)
         if REQUESTED.is_set():
             return False
-        shared = client.scatter(bundle, broadcast=True)
         threads = sum(w.get("nthreads", 1) for w in
                       client.scheduler_info().get("workers", {}).values()) or 1
         window = 2 * threads
         source = iter(items)
         exhausted = False
         while True:
+            if _lost(client):
+                raise ClusterError(f"lost the scheduler {where}")
             while not exhausted and len(pending) < window and not REQUESTED.is_set():
                 nxt = next(source, None)
                 if nxt is None:
                     exhausted = True
                     break
                 i, it = nxt
-                pending[client.submit(run_one, it, sc=sc, fmus=shared, settle=settle,
+                pending[client.submit(run_one, it, sc=sc, fmus=bundle, settle=settle,
                                       pure=False)] = i
             if REQUESTED.is_set():
                 return False
@@ -292,20 +388,34 @@ def _stream_dask(items: Iterable[tuple[int, list[str]]], sc: Scenario,
                 finished, _ = wait(list(pending), timeout=POLL_S, return_when="FIRST_COMPLETED")
             except TimeoutError:
                 continue
+            except Exception as exc:  # FuturesCancelledError: the scheduler went away
+                if _lost(client) or "connection-lost" in str(exc):
+                    raise ClusterError(f"lost the scheduler {where}") from None
+                raise
             for fut in finished:
-                i = pending.pop(fut)
                 if fut.status == "finished":
                     row = fut.result()
                     if row is not None:
-                        done(i, row)
+                        done(pending[fut], row)
                 elif REQUESTED.is_set():
                     pass  # stopped by the signal (Ctrl-C reaches local workers too)
-                else:
-                    done(i, _failed_row(f"task failed: {fut.exception()!r}"))
+                elif fut.status == "error":
+                    done(pending[fut], _failed_row(_task_error(fut.exception())))
+                else:  # cancelled: the scheduler went away (or forgot the task)
+                    raise ClusterError(f"lost the scheduler {where}" if _lost(client) else
+                                       f"the scheduler {where} cancelled a task")
+                del pending[fut]
+    except (ClusterError, ScenarioError):
+        raise
+    except Exception as exc:  # e.g. an OSError of a submit to a scheduler gone meanwhile
+        if not _lost(client):
+            raise
+        raise ClusterError(f"lost the scheduler {where}") from exc
     finally:
         if pending or REQUESTED.is_set():  # stopping: cancel, close without waiting long
             try:
-                client.cancel(list(pending))
+                if not _lost(client):
+                    client.cancel(list(pending))
                 client.close(timeout=1)
             except Exception:  # noqa: BLE001 - the cluster may be going down already
                 pass
@@ -315,6 +425,15 @@ def _stream_dask(items: Iterable[tuple[int, list[str]]], sc: Scenario,
             client.close()
             if cluster is not None:
                 cluster.close()
+
+
+def _task_error(exc: BaseException | None) -> str:
+    """A failed row's error for a task that raised: a worker lost while running it as
+    often as the scheduler allows is said so."""
+    if type(exc).__name__ == "KilledWorker":
+        return ("worker lost: every worker that ran this sample died during it (killed, or "
+                f"past its memory limit) as often as the scheduler allows ({exc})")
+    return f"task failed: {exc!r}"
 
 
 def _stop_local(cluster: Any) -> None:

@@ -40,8 +40,13 @@ def _show_progress(args: argparse.Namespace) -> bool:
 
 
 def _check_workers(args: argparse.Namespace) -> None:
+    """--workers >= 0; a --scheduler that answers and whose workers have pmlm-model."""
     if args.workers < 0:
         raise ScenarioError("command line", "--workers", "an integer >= 0", args.workers)
+    if args.scheduler:
+        from ..campaign.tasks import check_scheduler
+
+        check_scheduler(args.scheduler)
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
@@ -60,10 +65,10 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     )
     from ..cosim.scenario import resolve_scenario
 
-    folder = None
+    folder, record = None, None
     try:
         if args.resume is not None:
-            _resume_args(args)
+            record = _resume_args(args)
         elif args.scenario is None:
             raise ScenarioError("command line", "SCENARIO", "a scenario (or --resume OUT)")
         path = resolve_scenario(args.scenario)
@@ -91,6 +96,9 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
             folder = OutputFolder(out, "--resume" if args.resume is not None else "--out",
                                   args.force).claim()
         fmus = _fmus(args)
+        digests = _digests(sc, spec, fmus)
+        if record is not None:
+            _check_record(record, digests, n, path, out)
     except ScenarioError as exc:
         if folder is not None:
             folder.release()
@@ -98,23 +106,34 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     if args.replay is not None:
         return _replay(args, sc, vs, spec, seed, fmus, out)
     if vs is not None:
+        from ..campaign.tasks import ClusterError
+
         try:
             return _versus(args, sc, vs, spec, n, seed, fmus, out, folder)
+        except ClusterError as exc:
+            error(f"{exc}: the finished samples of both scenarios are in {out}/*/samples.csv;"
+                  " no comparison written")
+            return EXIT_FAIL
         finally:
             folder.release()
     from ..campaign.journal import JournalError
     from ..campaign.runs import run_campaign
+    from ..campaign.tasks import ClusterError
 
     invocation = {"scenario": str(Path(path).resolve()), "set": list(args.set),
                   "step": args.step, "stop": args.stop, "algorithm": args.algorithm,
                   "max_steps": args.max_steps, "max_memory": args.max_memory, "seed": seed,
-                  "samples": n}
+                  "samples": n, **digests}
     try:
         summ = run_campaign(sc, spec, n, seed, fmus, folder, args.workers, args.scheduler,
                             _show_progress(args), plots=not args.no_plots,
                             resume=args.resume is not None, invocation=invocation)
     except JournalError as exc:
         return bad_input(f"--resume: {exc}")
+    except ClusterError as exc:  # the finished rows are in samples.csv, summarised
+        error(f"{exc}: {exc.finished} of {n} samples finished, their rows are in "
+              f"{out / 'samples.csv'}; continue with: pmlm campaign --resume {out}")
+        return EXIT_FAIL
     finally:
         folder.release()
     done = summ["samples"]
@@ -131,9 +150,14 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     return EXIT_OK if summ["passed"] == n else EXIT_FAIL
 
 
-def _resume_args(args: argparse.Namespace) -> None:
+#: The options that define a campaign's samples besides SCENARIO, --set and --seed:
+#: --resume takes them from the folder's record (given, they must equal it).
+SAMPLE_OPTIONS = ("step", "stop", "algorithm", "max_steps")
+
+
+def _resume_args(args: argparse.Namespace) -> dict:
     """``--resume OUT``: the scenario, overrides, seed and sample count OUT's
-    campaign.json recorded (``--samples`` may raise the count)."""
+    campaign.json recorded (``--samples`` may raise the count); returns the record."""
     from ..campaign.runs import read_invocation
 
     for opt, given in (("SCENARIO", args.scenario is not None),
@@ -151,12 +175,64 @@ def _resume_args(args: argparse.Namespace) -> None:
                             "pmlm campaign", str(exc)) from None
     args.scenario, args.set, args.seed = inv["scenario"], list(inv.get("set") or []), \
         inv.get("seed")
-    for key in ("step", "stop", "algorithm", "max_steps", "max_memory"):
-        if key != "max_memory" or args.max_memory is None:  # --max-memory may raise it
-            setattr(args, key, inv.get(key))
+    changed = []
+    for key in SAMPLE_OPTIONS:
+        given, recorded = getattr(args, key), inv.get(key)
+        opt = "--" + key.replace("_", "-")
+        if given is not None and given != recorded:
+            changed.append((f"{opt} {given}", f"{opt} {recorded}" if recorded is not None
+                            else f"no {opt}"))
+        setattr(args, key, recorded)
+    if changed:
+        raise ScenarioError("command line", f"--resume {args.resume} with "
+                            + ", ".join(g for g, _ in changed),
+                            "none of them, or what the campaign ran with ("
+                            + ", ".join(r for _, r in changed)
+                            + "): --resume cannot change its samples")
+    if args.max_memory is None:  # --max-memory may raise it
+        args.max_memory = inv.get("max_memory")
     if args.samples is None:
         args.samples = inv.get("samples")
     args.versus, args.out = "none", args.resume
+    return inv
+
+
+def _digests(sc, spec, fmus: dict[str, Path]) -> dict[str, str]:
+    """SHA-256 of what the samples run: the scenario (spec.scenario_digest) and the FMUs."""
+    from ..campaign.spec import scenario_digest
+    from ..campaign.tasks import FmuBundle
+
+    return {"scenario_sha256": scenario_digest(sc, spec),
+            "fmus_sha256": FmuBundle.from_paths(fmus).key}
+
+
+def _check_record(record: dict, digests: dict[str, str], n: int, path, out: Path) -> None:
+    """--resume continues only the campaign OUT holds (ScenarioError naming what changed):
+    the same scenario content and FMUs, and at least as many samples as it finished."""
+    import csv
+
+    what = {"scenario_sha256": f"the content of {path} (or of the [campaign] table)",
+            "fmus_sha256": "the FMUs (another build or --fmu-dir)"}
+    for key, text in what.items():
+        if record.get(key) != digests[key]:
+            if record.get(key) is None:
+                raise ScenarioError("command line", f"--resume {out}", "a campaign folder "
+                                    "written by this pmlm-model version (it records no "
+                                    f"{key}): run the campaign anew")
+            raise ScenarioError("command line", f"--resume {out}", "the scenario and FMUs "
+                                f"the campaign ran with: {text} changed since (SHA-256 "
+                                f"{digests[key][:12]}, recorded {record[key][:12]}); run "
+                                "it anew into another --out")
+    try:
+        with (out / "samples.csv").open(encoding="utf-8", newline="") as fh:
+            done = sorted(int(r["sample"]) for r in csv.DictReader(fh))
+    except (OSError, KeyError, ValueError):
+        return  # nothing readable: the journal says what is wrong with it
+    if done and done[-1] >= n:
+        raise ScenarioError("command line", f"--resume {out} with --samples",
+                            f"at least {done[-1] + 1}: {out / 'samples.csv'} holds "
+                            f"{len(done)} finished samples (up to sample {done[-1]}), "
+                            "which --resume keeps", n)
 
 
 def _sets(sample):
@@ -297,6 +373,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         fmus = _fmus(args)
     except ScenarioError as exc:
         return bad_input(exc)
+    from ..campaign.tasks import ClusterError
     from ..cosim.folder import OutputWriteError
 
     try:
@@ -304,6 +381,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                          _show_progress(args), args.settle, plots=not args.no_plots)
     except OutputWriteError as exc:  # a full disk...: the previous content is kept
         error(exc)
+        return EXIT_FAIL
+    except ClusterError as exc:  # nothing written: a sweep's folder is replaced whole
+        error(f"{exc}: the sweep stopped, {out} was not written")
         return EXIT_FAIL
     finally:
         folder.release()
