@@ -404,3 +404,69 @@ def test_worker_without_the_package(cluster, tmp_path, fmus) -> None:
     (line,) = r.stderr.splitlines()
     assert f"worker {worker} cannot import it" in line and "pmlm_model" in line, line
     assert not out.exists()
+
+
+HOLDER = '''
+import sys, time
+sys.path.insert(0, {tests!r})
+import daemons, psutil
+
+def test_hold():
+    addr = "tcp://127.0.0.1:{port}"
+    s = daemons.start([{dask!r}, "scheduler", "--host", "127.0.0.1", "--port", "{port}",
+                       "--no-dashboard"])
+    w = daemons.start([{dask!r}, "worker", addr, "--nworkers", "1", "--no-dashboard"])
+    from distributed import Client
+    with Client(addr, timeout=30) as c:
+        c.wait_for_workers(1, timeout=60)
+    pids = [s.pid, w.pid] + [p.pid for p in psutil.Process(w.pid).children(recursive=True)]
+    with open({pids!r} + ".tmp", "w") as fh:
+        fh.write(" ".join(map(str, pids)))
+    import os
+    os.replace({pids!r} + ".tmp", {pids!r})
+    time.sleep(300)
+'''
+
+
+def test_daemons_die_with_a_killed_test_run(tmp_path) -> None:
+    """SIGKILL to a pytest whose test started a dask scheduler and a worker (with its
+    nanny's worker process): none of them is left running."""
+    import psutil
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("PR_SET_PDEATHSIG is Linux's")
+    if not (BIN / "dask").exists():
+        pytest.skip(f"{BIN / 'dask'} not found (distributed's command-line programs)")
+    pids = tmp_path / "pids"
+    (tmp_path / "test_hold.py").write_text(HOLDER.format(
+        tests=str(Path(__file__).parent), port=_free_port(), dask=str(BIN / "dask"),
+        pids=str(pids)))
+    proc = subprocess.Popen([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                             "--rootdir", str(tmp_path), str(tmp_path / "test_hold.py")],
+                            cwd=tmp_path, env=_env(), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 90
+        while not pids.exists():
+            assert proc.poll() is None and time.monotonic() < deadline, "no daemons started"
+            time.sleep(0.1)
+        started = [int(p) for p in pids.read_text().split()]
+        assert len(started) >= 3  # scheduler, nanny, its worker process
+        assert all(psutil.pid_exists(p) for p in started)
+    finally:
+        proc.kill()  # SIGKILL: no finalizer, no atexit of the test run
+        proc.wait(timeout=30)
+
+    def alive(pid: int) -> bool:
+        try:
+            return psutil.Process(pid).status() != psutil.STATUS_ZOMBIE
+        except psutil.NoSuchProcess:
+            return False
+
+    deadline = time.monotonic() + 20
+    while any(map(alive, started)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = [p for p in started if alive(p)]
+    for p in left:  # not to leave them to the next test either
+        psutil.Process(p).kill()
+    assert not left, f"left running after the test run was killed: {left}"
