@@ -506,8 +506,13 @@ STATIC = """## How a campaign runs
   debugging). A task is one `run_scenario` call; its FMUs are instantiated inside
   the worker, so no FMU instance crosses a process.
 - **Failures**: a sample whose FMU fails is recorded with the FMU's message and
-  counts as failed ("stopped early"), and so does a sample whose task raised or whose
-  worker died. The campaign goes on. A sample that stopped early is not counted as a
+  counts as failed ("stopped early"), and so does a sample whose task raised. The
+  campaign goes on. A sample whose worker died (killed, or ended by its nanny past
+  its memory limit) is run again by the scheduler on another worker or the
+  restarted one, so its row is an uninterrupted run's; only a sample that took its
+  workers down as often as `distributed.scheduler.allowed-failures` allows (3 by
+  default) is a failed row, its error saying so. See "Running on a cluster" for a
+  lost scheduler. A sample that stopped early is not counted as a
   violation (its recorded margin may be positive), but it is not shown to stay inside
   either: campaign.json's `bound.not_shown_inside` counts both, with its own bound.
   The summary printed at the end says how many samples stopped with an error and
@@ -592,7 +597,13 @@ the same `y_bounds` and the varied instances; its own `[campaign]` table is not 
   `pmlm campaign --resume OUT` continues it (scenario, overrides, seed and sample
   count are recorded in OUT's `campaign.json`; `--samples` may raise the count): the
   finished rows are kept, the others run, and `samples.csv` ends as an uninterrupted
-  run's with the same seed (but `wall_s`).
+  run's with the same seed (but `wall_s`). It never mixes two campaigns in one
+  folder: `campaign.json` also records the SHA-256 of the scenario as its samples run
+  it (the file's content, overrides, window, `[campaign]` table) and of the FMUs, and
+  `--resume` refuses (exit 2, naming it) a scenario file or FMUs that changed since,
+  a `--step`, `--stop`, `--algorithm` or `--max-steps` other than the recorded one
+  (the recorded value given again is accepted), and a `--samples` below the samples
+  already finished.
 - With `--versus`: one such folder per scenario, plus `versus.csv` (per sample the
   parameters, then `SCENARIO:margin`, `SCENARIO:y_max`, ... for both), `versus.json`
   (what differs between the two scenarios; per controller the bounds, quantiles,
@@ -630,10 +641,12 @@ with it (`pmlm_model/campaign/tasks.py`):
   the `Scenario` object (a frozen dataclass, pickled) and its sample's `--set`
   overrides.
 - **The FMUs, as bytes.** The client reads the four FMUs (`--fmu-dir`, else the user
-  cache) into an `FmuBundle`, keyed by the SHA-256 of their content, and scatters it
-  once to every worker (`client.scatter(..., broadcast=True)`), not once per task.
-  Each worker process writes the FMUs once into its own temporary folder (`TMPDIR`,
-  removed when the process exits) and reuses them for all its tasks. A worker never
+  cache) into an `FmuBundle`, keyed by the SHA-256 of their content, and every task
+  carries it (about 0.5 MB; at most two tasks per worker thread are in flight), so
+  nothing a task needs lives only on a worker: a worker that dies and is restarted,
+  or one that joins later, gets the FMUs with its next task. Each worker process
+  writes them once into its own temporary folder (`TMPDIR`, removed when the
+  process exits) and reuses them for all its tasks. A worker never
   builds FMUs and never reads the client's paths.
 - **The results** come back as rows; the client writes every output file.
 
@@ -654,11 +667,30 @@ joined yet, the client says so on stderr and waits. With the same seed the table
 the same as with a local cluster or `--workers 0`: every sample is drawn in the
 client and every run is deterministic.
 
+Before anything runs the client checks the address: nothing listening there, or an
+address that is not one, is one line naming `--scheduler` and exit 2 at once (a
+connect timeout of 5 s, not distributed's 30 s), and so is a worker that cannot
+import pmlm-model (the line names the worker and the import error). When workers
+die the campaign goes on (see "Failures" above). When the scheduler itself goes
+away, the client stops with one line, exit 1:
+
+    pmlm: error: lost the scheduler tcp://HOST:8786: 3 of 10 samples finished, their rows
+    are in OUT/samples.csv; continue with: pmlm campaign --resume OUT
+
+`campaign.json` then summarises the finished samples (`interrupted: true`,
+`stopped_by`), and `--resume OUT` (on a new scheduler, a local cluster or
+`--workers 0`) runs the others to the table of an uninterrupted run.
+
 `tests/test_cluster.py` checks this with a real `dask scheduler` and a real
 `dask worker`, the worker started under `unshare -m` with an empty tmpfs mounted over
 the client's working directory, its FMU folder, the scenario file, the FMU cache
 and the checkout's `fmu_src/` and `scenarios/` (so it could not read them or build
-FMUs); `samples.csv` equals the in-process run's, row for row. Measured by hand the
+FMUs); `samples.csv` equals the in-process run's, row for row, also with one of two
+workers killed mid-run, with the only worker's process killed (its nanny restarts
+it), and with a worker pushed past its `--memory-limit`; with the scheduler killed
+mid-run the one line above is printed and `--resume` completes the table. Its
+scheduler and workers die with the test run, however it ends (`tests/daemons.py`:
+their own process groups, `PR_SET_PDEATHSIG`, and a watchdog). Measured by hand the
 same way (the worker with `--nworkers 2`, the full 5.5-8.2 s window):
 
     pmlm campaign scenarios/paper_exp_sine_constrained.toml --samples 8 \\
