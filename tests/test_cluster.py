@@ -74,11 +74,12 @@ class Cluster:
     def _log(self, name: str):
         return open(self.logs / f"{name}.log", "w")  # noqa: SIM115 - the process keeps it
 
-    def scheduler(self) -> subprocess.Popen:
+    def scheduler(self, **config: str) -> subprocess.Popen:
+        """The scheduler (``config``: DASK_* settings of its environment)."""
         proc = daemons.start([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port",
                               str(self.port), "--no-dashboard"],
                              stdout=self._log(f"scheduler-{len(self.procs)}"),
-                             stderr=subprocess.STDOUT, env=_env())
+                             stderr=subprocess.STDOUT, env={**_env(), **config})
         self.procs.append(proc)
         deadline = time.monotonic() + 30
         while True:
@@ -128,9 +129,7 @@ class Cluster:
             daemons.stop(p)
 
 
-@pytest.fixture()
-def cluster(tmp_path, request) -> Cluster:
-    """A scheduler (not yet any worker) of this test; stopped at its end."""
+def _skip_unless_clusters(tmp_path: Path) -> None:
     if not sys.platform.startswith("linux"):
         pytest.skip("needs Linux mount namespaces")
     why = _can_mask(tmp_path)
@@ -138,6 +137,12 @@ def cluster(tmp_path, request) -> Cluster:
         pytest.skip(why)
     if not (BIN / "dask").exists():
         pytest.skip(f"{BIN / 'dask'} not found (distributed's command-line programs)")
+
+
+@pytest.fixture()
+def cluster(tmp_path, request) -> Cluster:
+    """A scheduler (not yet any worker) of this test; stopped at its end."""
+    _skip_unless_clusters(tmp_path)
     c = Cluster(tmp_path)
     request.addfinalizer(c.stop)
     c.scheduler()
@@ -221,8 +226,8 @@ def test_interrupted_campaign_on_a_cluster_keeps_its_rows(one_worker, tmp_path,
     assert summ["bound"]["violations"]["n"] == len(kept)  # over the finished samples only
 
 
-#: The fault tests' campaign: 4 samples of 0.3 s (about 2 s each), seed 5.
-FAULT = ["--samples", "4", "--seed", "5", "--stop", "5.8", "--no-plots"]
+#: The fault tests' campaign: 4 samples of 0.2 s (about 1.2 s each), seed 5.
+FAULT = ["--samples", "4", "--seed", "5", "--stop", "5.7", "--no-plots"]
 
 
 def _client_dir(tmp_path: Path, fmus) -> tuple[Path, Path]:
@@ -344,6 +349,51 @@ def test_worker_past_its_memory_limit(cluster, tmp_path, fmus, uninterrupted) ->
     (after,) = _worker_pids(cluster).values()
     assert after != before, cluster.log_text()
     _finished_as_uninterrupted(r, out, uninterrupted, cluster)
+
+
+def test_all_workers_lost_then_one_joins(cluster, tmp_path, fmus, uninterrupted) -> None:
+    """No worker left (no nanny to restart it): the client says it waits; a worker that
+    joins later runs the rest, FMUs included."""
+    doomed = cluster.worker("--nworkers", "1", "--no-nanny")
+    cluster.wait_for_workers(1)
+
+    def replace_worker() -> None:
+        daemons.kill(doomed)
+        time.sleep(5)  # the client sees the empty cluster (its view is refreshed every 2 s)
+        cluster.worker("--nworkers", "1")
+
+    out = tmp_path / "out"
+    r = _run_and(tmp_path, fmus, cluster, replace_worker, out)
+    assert f"pmlm: no worker left on {cluster.address}: waiting" in r.stderr, r.stderr
+    _finished_as_uninterrupted(r, out, uninterrupted, cluster)
+
+
+def test_a_sample_that_keeps_killing_workers_is_a_failed_row(tmp_path, fmus,
+                                                             uninterrupted) -> None:
+    """With allowed-failures = 0 the first worker death while a sample runs is its last:
+    its row is failed with the reason, the others are as uninterrupted, exit 1."""
+    _skip_unless_clusters(tmp_path)
+    c = Cluster(tmp_path)
+    try:
+        c.scheduler(DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="0")
+        c.worker("--nworkers", "1")
+        c.wait_for_workers(1)
+        (pid,) = _worker_pids(c).values()
+        out = tmp_path / "out"
+        r = _run_and(tmp_path, fmus, c, lambda: os.kill(pid, signal.SIGKILL), out)
+    finally:
+        c.stop()
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "Traceback" not in r.stderr and "unexpected" not in r.stderr, r.stderr
+    rows = _rows(out / "samples.csv")
+    assert len(rows) == 4
+    lost = [r for r in rows if r["error"]]
+    assert lost and all(r["error"].startswith("worker lost: ") and r["passed"] == "False"
+                        for r in lost), lost
+    assert f"{len(lost)} failed" in r.stdout
+    for row, ref in zip(rows, uninterrupted):
+        if not row["error"]:
+            assert row == ref
 
 
 def test_scheduler_lost_stops_with_one_line_and_resumes(cluster, tmp_path, fmus,

@@ -158,8 +158,12 @@ def run_drawn(sc: Scenario, spec: CampaignSpec, drawn: Iterable, seed: int,
         except ClusterError as exc:  # the finished rows are summarised, then it is said
             complete, lost = False, exc
         wall = time.perf_counter() - wall
-    except BaseException:
+    except BaseException as exc:
         journal.close()  # what was appended stays: --resume continues from it
+        if invocation:  # no longer running; the record --resume reads kept
+            write_json(out / "campaign.json", {
+                "scenario": sc.name, "samples": len(journal.rows), "samples_requested": total,
+                "interrupted": True, "stopped_by": f"{type(exc).__name__}: {exc}", **base})
         raise
     journal.finish()
     rows = journal.sorted_rows()

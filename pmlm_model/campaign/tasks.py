@@ -185,14 +185,24 @@ def _worker_version() -> str:
     return __version__
 
 
-def _check_workers(client: Any, scheduler: str | None) -> None:
-    """Wait for a worker; refuse a worker without pmlm-model (ScenarioError naming it),
-    warn (stderr) about workers with another pmlm-model version."""
+def _check_workers(client: Any, scheduler: str | None) -> bool:
+    """Wait for a worker (False if a stop was requested meanwhile); refuse a worker
+    without pmlm-model (ScenarioError naming it), warn (stderr) about workers with
+    another pmlm-model version."""
     if not client.scheduler_info().get("workers"):
         print(f"pmlm: waiting for a worker to join {scheduler} (dask worker {scheduler})",
               file=sys.stderr, flush=True)
-        client.wait_for_workers(1)
+        while not REQUESTED.is_set():
+            try:
+                client.wait_for_workers(1, timeout=1)
+                break
+            except TimeoutError:
+                if _lost(client):
+                    raise ClusterError(f"lost the scheduler {scheduler}") from None
+        else:
+            return False
     check_packages(client, scheduler)
+    return True
 
 
 def check_packages(client: Any, scheduler: str | None) -> None:
@@ -361,17 +371,21 @@ def _stream_on(items: Iterable[tuple[int, list[str]]], sc: Scenario,
     where = scheduler or "the local cluster"
     pending: dict[Any, int] = {}
     try:
-        _check_workers(client, scheduler)
-        if REQUESTED.is_set():
+        if not _check_workers(client, scheduler) or REQUESTED.is_set():
             return False
         threads = sum(w.get("nthreads", 1) for w in
                       client.scheduler_info().get("workers", {}).values()) or 1
         window = 2 * threads
         source = iter(items)
-        exhausted = False
+        exhausted, alone = False, False
         while True:
             if _lost(client):
                 raise ClusterError(f"lost the scheduler {where}")
+            if alone != (not client.scheduler_info().get("workers")):
+                alone = not alone
+                if alone:  # its tasks wait on the scheduler and run on the next worker
+                    print(f"pmlm: no worker left on {where}: waiting for one to join "
+                          "(the unfinished samples run there)", file=sys.stderr, flush=True)
             while not exhausted and len(pending) < window and not REQUESTED.is_set():
                 nxt = next(source, None)
                 if nxt is None:
