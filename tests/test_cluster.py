@@ -169,8 +169,8 @@ def _rows(path: Path) -> list[dict[str, str]]:
     return rows
 
 
-def test_campaign_on_a_cluster_that_shares_no_files(one_worker, tmp_path, fmus) -> None:
-    address = one_worker.address
+def _client_dir(tmp_path: Path, fmus) -> tuple[Path, Path]:
+    """The client's folder with the scenario, and its FMU folder (both masked)."""
     client_dir = tmp_path / "client"
     (client_dir / "scenarios").mkdir(parents=True)
     shutil.copy(ROOT / "scenarios" / f"{SCENARIO}.toml", client_dir / "scenarios")
@@ -178,8 +178,19 @@ def test_campaign_on_a_cluster_that_shares_no_files(one_worker, tmp_path, fmus) 
     fmu_dir.mkdir()
     for p in fmus.values():
         shutil.copy(p, fmu_dir)
-    env = {k: v for k, v in os.environ.items() if k != "PMLM_CACHE_DIR"}
+    return client_dir, fmu_dir
+
+
+def _pmlm_env(tmp_path: Path) -> dict[str, str]:
+    env = _env()
     env.update(XDG_CACHE_HOME=str(tmp_path / "cache"), CI="1", MPLBACKEND="Agg")
+    return env
+
+
+def test_campaign_on_a_cluster_that_shares_no_files(one_worker, tmp_path, fmus) -> None:
+    address = one_worker.address
+    client_dir, fmu_dir = _client_dir(tmp_path, fmus)
+    env = _pmlm_env(tmp_path)
     common = [str(BIN / "pmlm"), "campaign", f"scenarios/{SCENARIO}.toml", "--samples", "2",
               "--seed", "5", "--stop", "5.6", "--fmu-dir", str(fmu_dir), "--no-plots"]
     runs = {}
@@ -230,28 +241,10 @@ def test_interrupted_campaign_on_a_cluster_keeps_its_rows(one_worker, tmp_path,
 FAULT = ["--samples", "4", "--seed", "5", "--stop", "5.7", "--no-plots"]
 
 
-def _client_dir(tmp_path: Path, fmus) -> tuple[Path, Path]:
-    """The client's folder with the scenario, and its FMU folder (both masked)."""
-    client_dir = tmp_path / "client"
-    (client_dir / "scenarios").mkdir(parents=True)
-    shutil.copy(ROOT / "scenarios" / f"{SCENARIO}.toml", client_dir / "scenarios")
-    fmu_dir = tmp_path / "client-fmus"
-    fmu_dir.mkdir()
-    for p in fmus.values():
-        shutil.copy(p, fmu_dir)
-    return client_dir, fmu_dir
-
-
 def _campaign(tmp_path: Path, fmus, *extra: str) -> list[str]:
     client_dir, fmu_dir = _client_dir(tmp_path, fmus)
     return [str(BIN / "pmlm"), "campaign", str(client_dir / "scenarios" / f"{SCENARIO}.toml"),
             *FAULT, "--fmu-dir", str(fmu_dir), *extra]
-
-
-def _pmlm_env(tmp_path: Path) -> dict[str, str]:
-    env = _env()
-    env.update(XDG_CACHE_HOME=str(tmp_path / "cache"), CI="1", MPLBACKEND="Agg")
-    return env
 
 
 @pytest.fixture(scope="module")
