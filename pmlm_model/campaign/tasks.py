@@ -50,6 +50,8 @@ from ..cosim.scenario import Scenario
 
 #: Seconds between looks at the stop request while waiting for Dask tasks.
 POLL_S = 0.2
+#: Seconds between looks at the number of workers (a cluster without any is said once).
+WORKERS_S = 2.0
 #: Seconds to wait for a scheduler to answer (a closed port is refused at once; a
 #: scheduler that went away is given up after this long).
 CONNECT_S = 5.0
@@ -377,15 +379,18 @@ def _stream_on(items: Iterable[tuple[int, list[str]]], sc: Scenario,
                       client.scheduler_info().get("workers", {}).values()) or 1
         window = 2 * threads
         source = iter(items)
-        exhausted, alone = False, False
+        exhausted, alone, looked = False, False, time.monotonic()
         while True:
             if _lost(client):
                 raise ClusterError(f"lost the scheduler {where}")
-            if alone != (not client.scheduler_info().get("workers")):
-                alone = not alone
-                if alone:  # its tasks wait on the scheduler and run on the next worker
-                    print(f"pmlm: no worker left on {where}: waiting for one to join "
-                          "(the unfinished samples run there)", file=sys.stderr, flush=True)
+            if time.monotonic() - looked > WORKERS_S:
+                looked = time.monotonic()
+                if alone != (not client.scheduler_info(n_workers=1).get("workers")):
+                    alone = not alone
+                    if alone:  # its tasks wait on the scheduler and run on the next worker
+                        print(f"pmlm: no worker left on {where}: waiting for one to join "
+                              "(the unfinished samples run there)", file=sys.stderr,
+                              flush=True)
             while not exhausted and len(pending) < window and not REQUESTED.is_set():
                 nxt = next(source, None)
                 if nxt is None:
