@@ -205,3 +205,40 @@ def test_bad_campaign_table(tmp_path, capsys, extra, needle) -> None:
     sc = _write(tmp_path, "bad", extra)
     assert main(["campaign", str(sc), "--workers", "0"]) == 2
     assert needle in capsys.readouterr().err
+
+
+def test_local_worker_killed_mid_run(tmp_path, fmu_dir) -> None:
+    """The local cluster's only worker process killed after the first row: its nanny
+    starts another, the samples it held run there, the rows are an in-process run's."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    cmd = [sys.executable, "-m", "pmlm_model.cli", "campaign",
+           str(ROOT / "scenarios" / "paper_exp_sine_constrained.toml"), "--samples", "4",
+           "--seed", "5", "--stop", "5.7", "--no-plots", "--quiet", "--fmu-dir", fmu_dir]
+    env = {**os.environ, "CI": "1", "MPLBACKEND": "Agg"}
+    ref = tmp_path / "ref"
+    subprocess.run([*cmd, "--workers", "0", "--out", str(ref)], env=env, check=True,
+                   capture_output=True, timeout=120)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([*cmd, "--workers", "1", "--out", str(out)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    samples = out / "samples.csv"
+    deadline = time.monotonic() + 120
+    while not (samples.exists() and samples.read_bytes().count(b"\n") >= 2):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.02)
+    (worker,) = [c for c in psutil.Process(proc.pid).children()
+                 if "spawn_main" in " ".join(c.cmdline())]
+    os.kill(worker.pid, signal.SIGKILL)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 0, stdout + stderr
+    assert "4 passed" in stdout and "Traceback" not in stderr, stdout + stderr
+    drop = [{k: v for k, v in r.items() if k != "wall_s"} for r in _rows(out / "samples.csv")]
+    assert drop == [{k: v for k, v in r.items() if k != "wall_s"}
+                    for r in _rows(ref / "samples.csv")]
