@@ -431,7 +431,7 @@ def _stream_on(items: Iterable[tuple[int, list[str]]], sc: Scenario,
             raise
         raise ClusterError(f"lost the scheduler {where}") from exc
     finally:
-        if pending or REQUESTED.is_set():  # stopping: cancel, close without waiting long
+        if pending or REQUESTED.is_set() or _lost(client):  # stopping: close at once
             try:
                 if not _lost(client):
                     client.cancel(list(pending))

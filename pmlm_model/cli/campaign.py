@@ -383,7 +383,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         error(exc)
         return EXIT_FAIL
     except ClusterError as exc:  # nothing written: a sweep's folder is replaced whole
-        error(f"{exc}: the sweep stopped, {out} was not written")
+        error(f"{exc}: the sweep stopped; nothing was written to {out} (a sweep is written "
+              "when all its points ran)")
         return EXIT_FAIL
     finally:
         folder.release()
