@@ -210,6 +210,8 @@ def _check_record(record: dict, digests: dict[str, str], n: int, path, out: Path
     """--resume continues only the campaign OUT holds (ScenarioError naming what changed):
     the same scenario content and FMUs, and at least as many samples as it finished."""
     import csv
+    import os
+    import stat
 
     what = {"scenario_sha256": f"the content of {path} (or of the [campaign] table)",
             "fmus_sha256": "the FMUs (another build or --fmu-dir)"}
@@ -223,14 +225,17 @@ def _check_record(record: dict, digests: dict[str, str], n: int, path, out: Path
                                 f"the campaign ran with: {text} changed since (SHA-256 "
                                 f"{digests[key][:12]}, recorded {record[key][:12]}); run "
                                 "it anew into another --out")
-    try:
-        with (out / "samples.csv").open(encoding="utf-8", newline="") as fh:
+    table = out / "samples.csv"
+    try:  # a regular file only (the journal refuses anything else, and says why)
+        if not stat.S_ISREG(os.lstat(table).st_mode):
+            return
+        with table.open(encoding="utf-8", newline="") as fh:
             done = sorted(int(r["sample"]) for r in csv.DictReader(fh))
-    except (OSError, KeyError, ValueError):
+    except (OSError, KeyError, ValueError, csv.Error):
         return  # nothing readable: the journal says what is wrong with it
     if done and done[-1] >= n:
         raise ScenarioError("command line", f"--resume {out} with --samples",
-                            f"at least {done[-1] + 1}: {out / 'samples.csv'} holds "
+                            f"at least {done[-1] + 1}: {table} holds "
                             f"{len(done)} finished samples (up to sample {done[-1]}), "
                             "which --resume keeps", n)
 
