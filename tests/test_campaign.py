@@ -242,3 +242,22 @@ def test_local_worker_killed_mid_run(tmp_path, fmu_dir) -> None:
     drop = [{k: v for k, v in r.items() if k != "wall_s"} for r in _rows(out / "samples.csv")]
     assert drop == [{k: v for k, v in r.items() if k != "wall_s"}
                     for r in _rows(ref / "samples.csv")]
+
+
+def test_local_workers_are_never_paused_for_memory(tmp_path, fmu_dir) -> None:
+    """A local worker past distributed's pause fraction would wait for ever (nothing it
+    holds is freed): pmlm's local workers are not paused (here every worker would be,
+    at once: the pause fraction 1e-6), they run until the nanny's restart."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "CI": "1", "MPLBACKEND": "Agg",
+           "DASK_DISTRIBUTED__WORKER__MEMORY__PAUSE": "0.000001"}
+    r = subprocess.run([sys.executable, "-m", "pmlm_model.cli", "campaign",
+                        str(_write(tmp_path, "small", VARY)), "--samples", "2", "--workers", "1",
+                        "--no-plots", "--quiet", "--fmu-dir", fmu_dir, "--out",
+                        str(tmp_path / "out")], env=env, capture_output=True, text=True,
+                       timeout=60)  # paused: it would wait for ever
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert len(_rows(tmp_path / "out" / "samples.csv")) == 2

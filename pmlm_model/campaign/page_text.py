@@ -511,8 +511,10 @@ STATIC = """## How a campaign runs
   its memory limit) is run again by the scheduler on another worker or the
   restarted one, so its row is an uninterrupted run's; only a sample that took its
   workers down as often as `distributed.scheduler.allowed-failures` allows (3 by
-  default) is a failed row, its error saying so. See "Running on a cluster" for a
-  lost scheduler. A sample that stopped early is not counted as a
+  default) is a failed row, its error saying so. A local worker is never paused for
+  memory (`distributed.worker.memory.pause` off: a leak would hold it paused for
+  ever); past its memory limit its nanny restarts it. See "Running on a cluster" for
+  a lost scheduler. A sample that stopped early is not counted as a
   violation (its recorded margin may be positive), but it is not shown to stay inside
   either: campaign.json's `bound.not_shown_inside` counts both, with its own bound.
   The summary printed at the end says how many samples stopped with an error and

@@ -360,15 +360,18 @@ def _stream_on(items: Iterable[tuple[int, list[str]]], sc: Scenario,
                workers: int, scheduler: str | None, settle: float | None) -> bool:
     import logging
 
+    import dask
     from distributed import Client, LocalCluster, wait
 
     bundle = FmuBundle.from_paths(fmu_paths)
     if scheduler:
         cluster, client = None, connect(scheduler)
-    else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.ERROR,
-                               preload=["pmlm_model.campaign.worker_setup"])
+    else:  # never paused for memory (a leak would hold it paused for ever): past its
+        # limit the nanny restarts it and its samples run again
+        with dask.config.set({"distributed.worker.memory.pause": False}):
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0", silence_logs=logging.ERROR,
+                                   preload=["pmlm_model.campaign.worker_setup"])
         client = Client(cluster)
     where = scheduler or "the local cluster"
     pending: dict[Any, int] = {}
