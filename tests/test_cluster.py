@@ -430,22 +430,35 @@ def test_scheduler_at_a_closed_port(tmp_path, fmus) -> None:
     assert not out.exists()
 
 
-def test_worker_without_the_package(cluster, tmp_path, fmus) -> None:
-    """A worker whose Python cannot import pmlm_model: one line naming the worker and the
-    missing module, exit 2, before anything runs."""
-    site = next(p for p in sys.path if p.endswith("site-packages"))
-    env = {**_env(), "PYTHONPATH": site}  # -S: no .pth files, so no editable pmlm_model
-    cluster.worker("--no-nanny", python=[sys.executable, "-S", "-m",
-                                         "distributed.cli.dask_worker"], env=env)
+@pytest.mark.parametrize("missing", ["pmlm_model", "fmpy"])
+def test_worker_without_the_package(cluster, tmp_path, fmus, missing) -> None:
+    """A worker whose Python cannot import pmlm_model, or a module its tasks need: one
+    line naming the worker and the missing module, exit 2, before anything runs."""
+    import tempfile
+
+    if missing == "pmlm_model":  # -S: no .pth files, so no editable pmlm_model
+        site = next(p for p in sys.path if p.endswith("site-packages"))
+        python = [sys.executable, "-S", "-m", "distributed.cli.dask_worker"]
+        env = {**_env(), "PYTHONPATH": site}
+    else:  # a package of that name that fails to import shadows the real one
+        blocker = Path(tempfile.mkdtemp(prefix="pmlm-blocker-"))  # outside the masks
+        (blocker / missing).mkdir()
+        (blocker / missing / "__init__.py").write_text(
+            f'raise ModuleNotFoundError("No module named {missing!r}")\n')
+        python = [sys.executable, "-m", "distributed.cli.dask_worker"]
+        env = {**_env(), "PYTHONPATH": str(blocker)}
+    cluster.worker("--no-nanny", python=python, env=env)
     cluster.wait_for_workers(1)
     (worker,) = _worker_pids(cluster)
     out = tmp_path / "out"
     r = subprocess.run(_campaign(tmp_path, fmus, "--scheduler", cluster.address, "--out",
                                  str(out)), env=_pmlm_env(tmp_path), capture_output=True,
                        text=True, timeout=60)
+    if missing != "pmlm_model":
+        shutil.rmtree(blocker)
     assert r.returncode == 2, r.stdout + r.stderr
     (line,) = r.stderr.splitlines()
-    assert f"worker {worker} cannot import it" in line and "pmlm_model" in line, line
+    assert f"worker {worker} cannot import them" in line and f"'{missing}'" in line, line
     assert not out.exists()
 
 

@@ -672,7 +672,8 @@ client and every run is deterministic.
 Before anything runs the client checks the address: nothing listening there, or an
 address that is not one, is one line naming `--scheduler` and exit 2 at once (a
 connect timeout of 5 s, not distributed's 30 s), and so is a worker that cannot
-import pmlm-model (the line names the worker and the import error). When workers
+import pmlm-model or a module its tasks need, fmpy say (the line names the worker
+and the import error). When workers
 die the campaign goes on (see "Failures" above). When the scheduler itself goes
 away, the client stops with one line, exit 1:
 

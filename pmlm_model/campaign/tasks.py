@@ -182,7 +182,9 @@ def _show_progress(quiet: bool) -> bool:
 
 
 def _worker_version() -> str:
+    """pmlm-model's version on a worker, after importing what every task imports."""
     from .. import __version__
+    from ..cosim import master  # noqa: F401 - fmpy, numpy...: a missing one is named
 
     return __version__
 
@@ -216,9 +218,10 @@ def check_packages(client: Any, scheduler: str | None) -> None:
     bad = {w: v for w, v in versions.items() if isinstance(v, BaseException)}
     if bad:
         w, exc = sorted(bad.items())[0]
+        why = str(exc) if type(exc) is Exception else f"{type(exc).__name__}: {exc}"
         raise ScenarioError("command line", f"--scheduler {scheduler}",
-                            f"workers with pmlm-model {__version__} installed",
-                            f"worker {w} cannot import it: {type(exc).__name__}: {exc}")
+                            f"workers with pmlm-model {__version__} and its dependencies "
+                            f"installed; worker {w} cannot import them: {why}")
     other = {w: v for w, v in versions.items() if v != __version__}
     if other:
         print(f"pmlm: warning: workers with another pmlm-model version than {__version__}: "
