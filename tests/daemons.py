@@ -39,10 +39,14 @@ for g in groups:
 _WATCHDOG: list[subprocess.Popen] = []
 
 
+#: prctl(2), looked up here: between fork and exec (preexec_fn) nothing is loaded
+_PRCTL = ctypes.CDLL(None, use_errno=True).prctl if sys.platform.startswith("linux") else None
+
+
 def _die_with_parent() -> None:
     """preexec_fn: the kernel sends SIGKILL to this process when its parent dies."""
-    libc = ctypes.CDLL(None, use_errno=True)
-    if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
+    assert _PRCTL is not None
+    if _PRCTL(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
         raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG)")
 
 
