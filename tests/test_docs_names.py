@@ -8,12 +8,14 @@ from __future__ import annotations
 import argparse
 import importlib
 import re
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from pmlm_model.cli import make_parser
+from pmlm_model.cli import GROUPS, make_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -108,6 +110,40 @@ def _stale_paths() -> list[str]:
     return stale
 
 
+def _headings(page: Path) -> list[str]:
+    return [re.sub(r"^#+\s*", "", line).replace("`", "").strip()
+            for line in page.read_text(encoding="utf-8").splitlines()
+            if re.match(r"#+ ", line)]
+
+
+def _slug(heading: str) -> str:
+    """GitHub's anchor of a heading."""
+    return re.sub(r"[^\w\- ]", "", heading.lower()).replace(" ", "-")
+
+
+def _stale_sections() -> list[str]:
+    """A section named by its title (``docs/design.md, "Scenario schema"``, the start of
+    a heading) or by its anchor (``docs/design.md#scenario-schema``) is one of the page's
+    headings."""
+    stale = []
+    for page in PAGES:
+        text = " ".join(page.read_text(encoding="utf-8").split())
+        for match in re.finditer(r"(\w+\.md)(#[\w-]+)?\)?`?,? \"([^\"]+)\"|(\w+\.md)(#[\w-]+)",
+                                 text):
+            name = match.group(1) or match.group(4)
+            target = next((p for p in PAGES if p.name == name), None)
+            if target is None:
+                continue  # not a page of ours (an FMU's README.md)
+            heads = _headings(target)
+            title, anchor = match.group(3), match.group(2) or match.group(5)
+            if title and not any(h.lower().startswith(title.replace("`", "").lower())
+                                 for h in heads):
+                stale.append(f"{page.relative_to(ROOT)}: {name} has no section \"{title}\"")
+            if anchor and anchor[1:] not in {_slug(h) for h in heads}:
+                stale.append(f"{page.relative_to(ROOT)}: {name} has no anchor {anchor}")
+    return stale
+
+
 def _stale_commands() -> list[str]:
     commands = _commands()
     top = _options(make_parser())
@@ -159,9 +195,38 @@ def test_module_paths_exist() -> None:
     assert not stale, "names in the docs that the code no longer has:\n" + "\n".join(stale)
 
 
+def test_sections_exist() -> None:
+    stale = _stale_sections()
+    assert not stale, "sections the docs name that their page does not have:\n" + "\n".join(stale)
+
+
 def test_commands_and_options_exist() -> None:
     stale = _stale_commands() + _stale_bare_options()
     assert not stale, "commands or options the pmlm parser does not have:\n" + "\n".join(stale)
+
+
+def test_help_groups_the_commands_as_the_readme() -> None:
+    """``pmlm --help`` lists every command once, under the groups README.md has a section
+    for, each section naming the same commands; it says FMI 2.0 and 3.0."""
+    proc = subprocess.run([sys.executable, "-m", "pmlm_model.cli", "--help"],
+                          capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert "FMI 2.0 and 3.0" in " ".join(proc.stdout.split())
+    grouped = [name for _, names in GROUPS for name in names]
+    assert sorted(grouped) == sorted(set(grouped)) == sorted(
+        name for name, parser in _commands().items() if parser.prog == f"pmlm {name}")
+    sections = re.split(r"^## ", (ROOT / "README.md").read_text(encoding="utf-8"),
+                        flags=re.MULTILINE)
+    for title, names in GROUPS:
+        assert f"\n{title}:\n" in proc.stdout
+        for name in names:
+            assert re.search(rf"^  {re.escape(name)}\b", proc.stdout, re.MULTILINE), name
+        heading = title.split(" (")[0].lower()
+        section = next((s for s in sections if s.lower().startswith(heading)), None)
+        assert section is not None, f"README.md has no section '## {heading}'"
+        named = {m.split()[0] for _, code in _code(section)
+                 for m in COMMAND.findall(code) if code.startswith("pmlm ")}
+        assert named == set(names), (heading, named ^ set(names))
 
 
 @pytest.mark.parametrize(("text", "expected"), [
@@ -170,6 +235,8 @@ def test_commands_and_options_exist() -> None:
     ("    pmlm run X --no-such-option", "pmlm run has no option --no-such-option"),
     ("`pmlm no-such-command`", "pmlm no-such-command: no such command"),
     ("with `--no-such-option`", "no pmlm command has the option --no-such-option"),
+    ('see page.md, "No such section"', 'page.md has no section "No such section"'),
+    ("see [it](page.md#no-such-anchor)", "page.md has no anchor #no-such-anchor"),
 ])
 def test_a_stale_name_is_found(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, text: str,
                                expected: str) -> None:
@@ -178,5 +245,6 @@ def test_a_stale_name_is_found(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, 
     page.write_text(f"# A page\n\n{text}\n", encoding="utf-8")
     monkeypatch.setitem(globals(), "PAGES", [page])
     monkeypatch.setitem(globals(), "ROOT", tmp_path)
-    found = "\n".join(_stale_paths() + _stale_commands() + _stale_bare_options())
+    found = "\n".join(_stale_paths() + _stale_commands() + _stale_bare_options()
+                      + _stale_sections())
     assert expected in found

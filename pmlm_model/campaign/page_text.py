@@ -111,7 +111,7 @@ def _guarantee_notes(data: dict[str, Any]) -> list[str]:
         "above is what the proof would give if they were inside. "
         + (f"{len(consistent)} of the {len(con)} constrained runs have a self-consistent "
            "region (one that contains x_ref +- d(r)); without one the bound is a-posteriori "
-           "only (docs/design.md, \"The guarantee\")." if con else ""),
+           "only (docs/design.md, \"Guarantee (eq 26-43)\")." if con else ""),
     ]
     return out
 
@@ -387,7 +387,8 @@ def render(data: dict[str, Any]) -> str:
         "\"Sampling\"). Without the constraints nothing keeps y inside: the error bound is "
         "then a bound on y - y_ref in metres.",
         "",
-        "**The error bound** (`pmlm guarantee SCENARIO`, docs/design.md \"The guarantee\"): "
+        "**The error bound** (`pmlm guarantee SCENARIO`, docs/design.md, "
+        "\"Guarantee (eq 26-43)\"): "
         "the constants of eq (26)-(43) on the region of x the monolithic reference of each "
         "stress scenario visits (on the whole interval zeta_1 = 0 and no bound follows), "
         "d_bar = 1.1 d_ (eq 42), mapped to y by eq (10), beside the largest error measured "
@@ -690,8 +691,9 @@ the client's working directory, its FMU folder, the scenario file, the FMU cache
 and the checkout's `fmu_src/` and `scenarios/` (so it could not read them or build
 FMUs); `samples.csv` equals the in-process run's, row for row, also with one of two
 workers killed mid-run, with the only worker's process killed (its nanny restarts
-it), and with a worker pushed past its `--memory-limit`; with the scheduler killed
-mid-run the one line above is printed and `--resume` completes the table. Its
+it), and with a worker pushed past its memory limit (`dask worker --memory-limit`);
+with the scheduler killed mid-run the one line above is printed and `--resume`
+completes the table. Its
 scheduler and workers die with the test run, however it ends (`tests/daemons.py`:
 their own process groups, `PR_SET_PDEATHSIG`, and a watchdog). Measured by hand the
 same way (the worker with `--nworkers 2`, the full 5.5-8.2 s window):
