@@ -34,22 +34,27 @@ def _code(text: str) -> Iterator[tuple[int, str]]:
     """(line number, code) of every inline code span and code-block line; a code-block
     line that starts with ``[`` or ``--`` continues the command of the line before."""
     fenced = False
-    previous = ""
+    held: tuple[int, str] | None = None  # a code-block line, until it cannot continue
     for number, line in enumerate(text.splitlines(), 1):
         if line.lstrip().startswith("```"):
             fenced = not fenced
             continue
-        if fenced or line.startswith("    "):
-            stripped = line.strip()
-            if stripped.startswith(("[", "--")) and previous:
-                previous = f"{previous} {stripped}"
-            else:
-                previous = stripped
-            yield number, previous
+        stripped = line.strip()
+        if (fenced or line.startswith("    ")) and stripped:
+            if held is not None and stripped.startswith(("[", "--")):
+                held = (held[0], f"{held[1]} {stripped}")
+                continue
+            if held is not None:
+                yield held
+            held = (number, stripped)
             continue
-        previous = ""
+        if held is not None:
+            yield held
+            held = None
         for span in re.findall(r"`([^`]+)`", line):
             yield number, span
+    if held is not None:
+        yield held
 
 
 def _commands() -> dict[str, argparse.ArgumentParser]:
