@@ -18,7 +18,8 @@ import pytest
 from pmlm_model.cli import GROUPS, make_parser
 
 ROOT = Path(__file__).resolve().parents[1]
-PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")),
+         ROOT / "pmlm_model" / "fmus" / "native" / "README.md"]
 
 #: a path inside the repository's source folders (``<fmu>`` and ``*`` stand for any name)
 PATH = re.compile(r"(?<![\w/.-])(?:pmlm_model|fmu_src|tests|benchmarks|scenarios|docs)/"
@@ -77,8 +78,12 @@ def _sub(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
     return {}
 
 
+def _shown(page: Path) -> str:
+    return str(page.relative_to(ROOT) if page.is_relative_to(ROOT) else page)
+
+
 def _where(page: Path, number: int) -> str:
-    return f"{page.relative_to(ROOT)}:{number}"
+    return f"{_shown(page)}:{number}"
 
 
 def _path_exists(name: str) -> bool:
@@ -143,9 +148,9 @@ def _stale_sections() -> list[str]:
             title, anchor = match.group(3), match.group(2) or match.group(5)
             if title and not any(h.lower().startswith(title.replace("`", "").lower())
                                  for h in heads):
-                stale.append(f"{page.relative_to(ROOT)}: {name} has no section \"{title}\"")
+                stale.append(f"{_shown(page)}: {name} has no section \"{title}\"")
             if anchor and anchor[1:] not in {_slug(h) for h in heads}:
-                stale.append(f"{page.relative_to(ROOT)}: {name} has no anchor {anchor}")
+                stale.append(f"{_shown(page)}: {name} has no anchor {anchor}")
     return stale
 
 
@@ -175,11 +180,21 @@ def _stale_commands() -> list[str]:
     return stale
 
 
+def _script_options() -> set[str]:
+    """The options of this repository's own scripts (benchmarks, builders, the pytest
+    plugin), as their argparse or pytest calls declare them."""
+    scripts = [*ROOT.glob("benchmarks/*.py"), ROOT / "build_fmus.py",
+               *ROOT.glob("pmlm_model/fmus/**/*.py"), ROOT / "pmlm_model" / "pytest_plugin.py"]
+    return {o for path in scripts for o in re.findall(
+        r"(?:add_argument|addoption)\(\s*\"(--[\w-]+)\"", path.read_text(encoding="utf-8"))}
+
+
 def _stale_bare_options() -> list[str]:
     """An option in a code span of its own (``--force``) is an option of some ``pmlm``
-    command, or of another program a code line of the same page runs with it."""
+    command, of one of this repository's scripts, or of another program a code line of
+    the same page runs with it."""
     commands = _commands()
-    known = _options(make_parser())
+    known = _options(make_parser()) | _script_options()
     for parser in commands.values():
         known |= _options(parser)
         for sub in _sub(parser).values():
@@ -249,7 +264,6 @@ def test_a_stale_name_is_found(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, 
     page = tmp_path / "page.md"
     page.write_text(f"# A page\n\n{text}\n", encoding="utf-8")
     monkeypatch.setitem(globals(), "PAGES", [page])
-    monkeypatch.setitem(globals(), "ROOT", tmp_path)
     found = "\n".join(_stale_paths() + _stale_commands() + _stale_bare_options()
                       + _stale_sections())
     assert expected in found
