@@ -21,9 +21,10 @@ ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")),
          ROOT / "pmlm_model" / "fmus" / "native" / "README.md"]
 
-#: a path inside the repository's source folders (``<fmu>`` and ``*`` stand for any name)
-PATH = re.compile(r"(?<![\w/.-])(?:pmlm_model|fmu_src|tests|benchmarks|scenarios|docs)/"
-                  r"[\w./*<>-]*")
+#: a path inside the repository's folders, or one of its top-level files named in the docs
+#: (``<fmu>``, ``...`` and ``*`` stand for any name)
+PATH = re.compile(r"(?<![\w/.-])(?:(?:pmlm_model|fmu_src|tests|benchmarks|scenarios|docs|\.ci)/"
+                  r"[\w./*<>-]*|build_fmus\.py|constraints\.txt)")
 #: a dotted module name, possibly ending in an attribute (pmlm_model.fmus.builder.build_fmus)
 DOTTED = re.compile(r"(?<![\w/.-])pmlm_model(?:\.\w+)+")
 #: the command (and what follows it on the line) in code: ``pmlm run X --out D``
