@@ -6,7 +6,7 @@ docs behind."""
 from __future__ import annotations
 
 import argparse
-import importlib
+import ast
 import re
 import subprocess
 import sys
@@ -94,20 +94,41 @@ def _path_exists(name: str) -> bool:
     return (ROOT / pattern).exists()
 
 
+def _defined(body: list[ast.stmt]) -> dict[str, list[ast.stmt]]:
+    """The names a module or class body defines, each with its own body (a class's)."""
+    names: dict[str, list[ast.stmt]] = {}
+    for node in body:
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            names[node.name] = []
+        elif isinstance(node, ast.ClassDef):
+            names[node.name] = node.body
+        elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            names.update((t.id, []) for t in targets if isinstance(t, ast.Name))
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            names.update(((a.asname or a.name).split(".")[0], []) for a in node.names)
+    return names
+
+
 def _dotted_exists(name: str) -> bool:
-    """A module, or an attribute of the longest importable module prefix."""
+    """A module, or a name its source defines (read, not imported: no optional
+    dependency needed): the longest prefix that is a module or package on disk, then
+    its top-level names and a class's members."""
     parts = name.split(".")
     for cut in range(len(parts), 0, -1):
-        try:
-            obj = importlib.import_module(".".join(parts[:cut]))
-        except ModuleNotFoundError:
-            continue
-        for attr in parts[cut:]:
-            if not hasattr(obj, attr):
-                return False
-            obj = getattr(obj, attr)
-        return True
-    return False
+        base = ROOT.joinpath(*parts[:cut])
+        source = base / "__init__.py" if base.is_dir() else base.with_suffix(".py")
+        if source.is_file():
+            break
+    else:
+        return False
+    body = ast.parse(source.read_text(encoding="utf-8")).body
+    for attr in parts[cut:]:
+        names = _defined(body)
+        if attr not in names:
+            return False
+        body = names[attr]
+    return True
 
 
 def _stale_paths() -> list[str]:
@@ -116,7 +137,7 @@ def _stale_paths() -> list[str]:
         for number, line in enumerate(page.read_text(encoding="utf-8").splitlines(), 1):
             stale += [f"{_where(page, number)}: {m} does not exist" for m in PATH.findall(line)
                       if not _path_exists(m)]
-            stale += [f"{_where(page, number)}: {m} cannot be imported"
+            stale += [f"{_where(page, number)}: {m} is not defined"
                       for m in DOTTED.findall(line) if not _dotted_exists(m)]
     return stale
 
@@ -253,6 +274,7 @@ def test_help_groups_the_commands_as_the_readme() -> None:
 @pytest.mark.parametrize(("text", "expected"), [
     ("see `pmlm_model/cosim/no_such_module.py`", "pmlm_model/cosim/no_such_module.py"),
     ("see pmlm_model.cosim.no_such_module", "pmlm_model.cosim.no_such_module"),
+    ("see pmlm_model.fmus.builder.no_such_function", "pmlm_model.fmus.builder.no_such_function"),
     ("    pmlm run X --no-such-option", "pmlm run has no option --no-such-option"),
     ("`pmlm no-such-command`", "pmlm no-such-command: no such command"),
     ("with `--no-such-option`", "no pmlm command has the option --no-such-option"),
