@@ -129,7 +129,7 @@ def cluster(tmp_path, request):
         # the worker really cannot see the client's files
         seen = client.run(os.path.exists, str(tmp_path / "client"))
         assert list(seen.values()) == [False], seen
-        seen = client.run(os.path.exists, str(ROOT / "fmu_src" / "pmlm_plant.py"))
+        seen = client.run(os.path.exists, str(ROOT / "fmu_src" / "plant.py"))
         assert list(seen.values()) == [False], seen
     return address, masked
 

@@ -1,4 +1,4 @@
-"""The FMI 3.0 co-simulation FMUs (pmlm_model.fmus.builder3): the FMI 2.0 FMUs' twins."""
+"""The FMI 3.0 co-simulation FMUs (pmlm_model.fmus.builder, fmi="3.0"): the FMI 2.0 FMUs' twins."""
 
 from __future__ import annotations
 
@@ -19,9 +19,11 @@ from pmlm_model.interfaces import INTERFACES  # noqa: E402
 
 @pytest.fixture(scope="module")
 def fmi3_dir(tmp_path_factory):
-    """``pmlm build --fmi 3 --dest DIR``: DIR/me and DIR/cs."""
+    """``pmlm build --fmi 3 --interface me|cs --dest DIR/me|cs``."""
     dest = tmp_path_factory.mktemp("fmi3")
-    assert main(["build", "--fmi", "3", "--dest", str(dest)]) == 0
+    for kind in ("me", "cs"):
+        assert main(["build", "--fmi", "3", "--interface", kind, "--dest",
+                     str(dest / kind)]) == 0
     return dest
 
 

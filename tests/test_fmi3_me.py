@@ -1,4 +1,4 @@
-"""The FMI 3.0 Model Exchange FMUs (pmlm_model.fmus.builder3): built, validated, run by fmpy."""
+"""The FMI 3.0 Model Exchange FMUs (pmlm_model.fmus.builder): built, validated, run by fmpy."""
 
 from __future__ import annotations
 
@@ -15,14 +15,14 @@ from fmpy.validation import validate_fmu  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 from pmlm_model import core  # noqa: E402
-from pmlm_model.fmus.builder3 import build_fmus3  # noqa: E402
+from pmlm_model.fmus.builder import build_fmus  # noqa: E402
 from pmlm_model.interfaces import INTERFACES  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def me_fmus(tmp_path_factory):
     dest = tmp_path_factory.mktemp("fmi3_me")
-    return {p.stem: p for p in build_fmus3("me", dest=dest)}
+    return {p.stem: p for p in build_fmus(dest=dest, fmi="3.0", interface="me")}
 
 
 def test_four_me_fmus_validate_and_rebuild_byte_identical(me_fmus, tmp_path):
@@ -32,7 +32,7 @@ def test_four_me_fmus_validate_and_rebuild_byte_identical(me_fmus, tmp_path):
         md = read_model_description(str(path))
         assert md.fmiVersion == "3.0" and md.modelExchange is not None
         assert md.coSimulation is None
-    again = {p.stem: p for p in build_fmus3("me", dest=tmp_path)}
+    again = {p.stem: p for p in build_fmus(dest=tmp_path, fmi="3.0", interface="me")}
     for name, path in me_fmus.items():
         assert again[name].read_bytes() == path.read_bytes()
 

@@ -98,9 +98,9 @@ def test_core_is_bundled_under_private_names(fmus):
     with zipfile.ZipFile(fmus["PMLMPlant"]) as zf:
         names = zf.namelist()
         module = zf.read("resources/slavemodule.txt").decode()
-        slave = zf.read(f"resources/{module}.py").decode()
+        slave = zf.read(f"resources/_pmlm_fmu_plant_{stamp}.py").decode()
         iface = zf.read(f"resources/_pmlm_interfaces_{stamp}/plant.py").decode()
-    assert module == f"_pmlm_pmlmplant_{stamp}"
+    assert module == f"_pmlm_pmlmplant_cs_{stamp}"
     assert f"resources/_pmlm_core_{stamp}/plant.py" in names
     assert not any(n.startswith("resources/pmlm_model") for n in names)
     assert "import pmlm_model" not in slave and "from pmlm_model" not in slave

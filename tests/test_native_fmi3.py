@@ -28,7 +28,7 @@ from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.fmi3 import FMU3Model, FMU3Slave  # noqa: E402
 
 from pmlm_model import core  # noqa: E402
-from pmlm_model.fmus.builder3 import build_fmus3  # noqa: E402
+from pmlm_model.fmus.builder import build_fmus  # noqa: E402
 from pmlm_model.fmus.native import build_wrapper as bw  # noqa: E402
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="the x86_64-linux binary only")
@@ -41,7 +41,8 @@ ODD = "x y/jürgen #1"  # a space, a non-ASCII character, a '#'
 @pytest.fixture(scope="module")
 def fmi3(tmp_path_factory) -> dict[str, dict[str, Path]]:
     dest = tmp_path_factory.mktemp("native3")
-    return {k: {p.stem: p for p in build_fmus3(k, dest=dest / k)} for k in ("me", "cs")}
+    return {k: {p.stem: p for p in build_fmus(dest=dest / k, fmi="3.0", interface=k)}
+            for k in ("me", "cs")}
 
 
 def _open(fmu: Path, kind: str, where: Path | None = None, logging: bool = False):

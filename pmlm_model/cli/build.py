@@ -1,4 +1,4 @@
-"""``pmlm build``: the FMUs from fmu_src/."""
+"""``pmlm build``: the FMUs from fmu_src/ (default FMI 2.0 co-simulation)."""
 
 from __future__ import annotations
 
@@ -7,54 +7,32 @@ import argparse
 from ..cosim.errors import ScenarioError
 from .common import EXIT_FAIL, EXIT_OK, bad_input, error, writable_dir
 
+#: --fmi's values -> the builder's FMI versions
+_FMI = {"2": "2.0", "3": "3.0"}
+
 
 def _cmd_build(args: argparse.Namespace) -> int:
     from ..fmus.builder import FMU_NAMES, BuildError, ForeignFmuError, build_fmus
 
+    fmi = _FMI[args.fmi]
     try:
         unknown = [n for n in args.names if n not in FMU_NAMES]
         if unknown:
             raise ScenarioError("command line", "NAMES", f"FMU names ({', '.join(FMU_NAMES)})",
                                 " ".join(unknown))
+        if args.no_execution_tool and (fmi, args.interface) != ("2.0", "cs"):
+            raise ScenarioError("command line", "--no-execution-tool",
+                                "--no-execution-tool with --fmi 2 --interface cs only",
+                                f"--fmi {args.fmi} --interface {args.interface}")
         if args.dest:
             writable_dir(args.dest, "--dest")
     except ScenarioError as exc:
         return bad_input(exc)
-    if args.fmi == "3":
-        return _build3(args)
     try:
         paths = build_fmus(args.names or None, dest=args.dest,
-                           needs_execution_tool=not args.no_execution_tool)
+                           needs_execution_tool=not args.no_execution_tool, fmi=fmi,
+                           interface=args.interface)
     except ForeignFmuError as exc:  # bad input: a user's file in the way, nothing built
-        return bad_input(exc)
-    except BuildError as exc:
-        error(exc)
-        return EXIT_FAIL
-    for p in paths:
-        print(p)
-    return EXIT_OK
-
-
-def _build3(args: argparse.Namespace) -> int:
-    """FMI 3.0: the Model Exchange and co-simulation variants, in <dest>/me and <dest>/cs."""
-    from pathlib import Path
-
-    from ..fmus.builder import BuildError, ForeignFmuError
-
-    try:
-        from ..fmus.builder3 import FMI3_KINDS, build_fmus3
-    except ImportError as exc:  # pythonfmu3 missing
-        error(f"FMI 3.0 needs pythonfmu3 (pip install 'pmlm-model[fmi3]'): {exc}")
-        return EXIT_FAIL
-    if args.no_execution_tool:
-        return bad_input(ScenarioError("command line", "--no-execution-tool",
-                                       "no --no-execution-tool with --fmi 3"))
-    paths = []
-    try:
-        for kind in FMI3_KINDS:
-            dest = Path(args.dest) / kind if args.dest else None
-            paths += build_fmus3(kind, args.names or None, dest=dest)
-    except ForeignFmuError as exc:
         return bad_input(exc)
     except BuildError as exc:
         error(exc)
@@ -69,14 +47,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("names", nargs="*", help="FMU names (default: all)")
     p.add_argument("--dest", default=None,
                    help="output folder (default: the per-user cache, "
-                        "~/.cache/pmlm-model/fmus/<digest>/ on Linux)")
+                        "~/.cache/pmlm-model/fmus/<digest>/ on Linux, the variants other "
+                        "than FMI 2.0 co-simulation in its fmi<2|3>/<cs|me>/)")
     p.add_argument("--no-execution-tool", action="store_true",
                    help='write needsExecutionTool="false" (for importers that refuse the '
                         "flag, e.g. PyFMI); the FMUs still need a Python 3.10+ on the "
                         "machine (docs/fmus.md); default folder: the cache's "
-                        "no-execution-tool/")
-    p.add_argument("--fmi", choices=("2", "3"), default="2",
-                   help="FMI version: 2 (default: the co-simulation FMUs) or 3 (the FMI 3.0 "
-                        "Model Exchange and co-simulation variants, into DEST/me and DEST/cs; "
-                        "needs pythonfmu3)")
+                        "no-execution-tool/ (FMI 2.0 co-simulation only)")
+    p.add_argument("--fmi", choices=tuple(_FMI), default="2",
+                   help="FMI version: 2 (default) or 3 (needs pythonfmu3)")
+    p.add_argument("--interface", choices=("cs", "me"), default="cs",
+                   help="cs: co-simulation (default; the FMU integrates itself), me: Model "
+                        "Exchange (the importing tool's solver integrates the plant; "
+                        "OpenModelica, Dymola, Simulink)")
     p.set_defaults(func=_cmd_build)

@@ -45,7 +45,7 @@ METHOD = "Radau"
 
 def model_exchange_fmus(fmu_paths: dict[str, Path] | None) -> dict[str, Path]:
     """The FMI 3.0 Model Exchange FMUs to run: ``fmu_paths`` if they are ones, else the
-    current build in the user cache (pmlm_model.fmus.builder3, built if needed)."""
+    current build in the user cache (pmlm_model.fmus.builder, built if needed)."""
     if fmu_paths:
         try:
             mds = [read_model_description(str(p)) for p in fmu_paths.values()]
@@ -53,9 +53,9 @@ def model_exchange_fmus(fmu_paths: dict[str, Path] | None) -> dict[str, Path]:
             mds = []
         if mds and all(md.fmiVersion == "3.0" and md.modelExchange is not None for md in mds):
             return dict(fmu_paths)
-    from ..fmus.builder3 import ensure_fmus3
+    from ..fmus.builder import ensure_fmus
 
-    return ensure_fmus3("me")
+    return ensure_fmus(fmi="3.0", interface="me")
 
 
 class _Port:

@@ -107,8 +107,9 @@ def _td(text: str) -> str:
     return f"<td>{html.escape(text)}</td>"
 
 
-def index_html(name: str, guid: str) -> str:
-    """documentation/index.html of FMU ``name``: description, equations, variables."""
+def index_html(name: str, guid: str, kind: str = "FMI 2.0 co-simulation") -> str:
+    """documentation/index.html of FMU ``name`` (a ``kind`` FMU): description, equations,
+    variables."""
 
     module = INTERFACES[name]
     start, stop, step = module.DEFAULT_EXPERIMENT
@@ -138,7 +139,7 @@ td, th {{ border: 1px solid #bbb; padding: 0.2em 0.5em; text-align: left; }}
 <body>
 <h1>{html.escape(name)}</h1>
 <p>{html.escape(module.DESCRIPTION)}</p>
-<p>FMI 2.0 co-simulation FMU, GUID <code>{html.escape(guid)}</code>. It runs Python code and
+<p>{html.escape(kind)} FMU, GUID <code>{html.escape(guid)}</code>. It runs Python code and
 needs a CPython 3.10+ on the machine (on Linux the FMU finds it by itself): see
 <a href="externalDependencies.txt">externalDependencies.txt</a>.
 Default experiment: start {start:g} s, stop {stop:g} s, step {step:g} s.</p>
@@ -154,11 +155,11 @@ Default experiment: start {start:g} s, stop {stop:g} s, step {step:g} s.</p>
 """
 
 
-def documentation(name: str, guid: str,
-                  needs_execution_tool: bool = True) -> dict[str, bytes]:
-    """The FMU's documentation/ members: archive name -> bytes."""
+def documentation(name: str, guid: str, needs_execution_tool: bool = True,
+                  kind: str = "FMI 2.0 co-simulation") -> dict[str, bytes]:
+    """The documentation/ members of FMU ``name`` (a ``kind`` FMU): archive name -> bytes."""
     deps = external_dependencies(name, needs_execution_tool)
     return {
         "documentation/externalDependencies.txt": deps.encode("utf-8"),
-        "documentation/index.html": index_html(name, guid).encode("utf-8"),
+        "documentation/index.html": index_html(name, guid, kind).encode("utf-8"),
     }

@@ -557,7 +557,7 @@ def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
     work, and replaced whole only after every case was computed; so a failing export
     leaves an earlier one as it was.
 
-    ``fmi3``: also the FMI 3.0 FMUs (pmlm_model.fmus.builder3), under ``fmus/3.0/cs/``
+    ``fmi3``: also the FMI 3.0 FMUs (pmlm_model.fmus.builder, fmi="3.0"), under ``fmus/3.0/cs/``
     and ``fmus/3.0/me/`` (all four each), with the same inputs and references (the Model
     Exchange controller's without the hold), except the Model Exchange plant's: fmpy's
     Model Exchange loop sets inputs only at output points and input events, not at each
@@ -581,10 +581,10 @@ def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
     models.append((name, FMI_VERSION, FMI_TYPE))
     fmus3: dict[str, dict[str, Path]] = {}
     if fmi3:
-        from ..fmus.builder3 import FMI3_KINDS, ensure_fmus3
+        from ..fmus.builder import INTERFACE_TYPES
 
-        fmus3 = {kind: ensure_fmus3(kind) for kind in FMI3_KINDS}
-        models += [(n, "3.0", kind) for kind in FMI3_KINDS for n in _SINGLE]
+        fmus3 = {kind: ensure_fmus(fmi="3.0", interface=kind) for kind in INTERFACE_TYPES}
+        models += [(n, "3.0", kind) for kind in INTERFACE_TYPES for n in _SINGLE]
     with contextlib.ExitStack() as stack:
         folders = [stack.enter_context(OutputFolder(model_dir(dest, m, fmi_version=v,
                                                               fmi_type=k), "DEST", force))

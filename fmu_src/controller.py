@@ -1,19 +1,19 @@
-"""RobustBoundedController FMU: the law of pmlm_model.interfaces.controller via ``core.control``.
+"""RobustBoundedController: the law of pmlm_model.interfaces.controller via ``core.control``.
 
-Behaviour only: the variables are the interface table; the equations are the
-core's. Direct feedthrough: the outputs are a function of the current inputs
-(not of time), computed once after the inputs change, so after setReal of the
-inputs at time t a getReal(v) before doStep already reflects them, as a
-Gauss-Seidel master needs. doStep only advances time and warns (fmi2Warning,
-once per crossing) when the communication step exceeds the sampled-data
-stability limit ``h_stable`` (docs/design.md, section 'Sampled-data stability
-near the bound').
+Behaviour only: the variables are the interface table; the equations are the core's.
+No state: direct feedthrough, the outputs are a function of the current inputs (not of
+time), computed once after the inputs change, so after setting the inputs at time t a
+read of v before the step already reflects them, as a Gauss-Seidel master needs (Model
+Exchange: at each of the host's right-hand sides). A co-simulation step only advances
+time and warns (Warning, once per crossing) when the communication step exceeds the
+sampled-data stability limit ``h_stable`` (docs/design.md, section 'Sampled-data
+stability near the bound').
 
 Output derivatives (order 1, ``core.control_rates``): the chain rule through the
-inputs. Their rates are the input derivatives the master set
-(canInterpolateInputs); one not set is taken from the input that is its rate
-where there is one (y_dot for y, y_ref_dot for y_ref, y_ref_ddot for y_ref_dot)
-and is 0 otherwise (y_dot, y_ref_ddot held).
+inputs. Their rates are the input derivatives the master set (canInterpolateInputs);
+one not set is taken from the input that is its rate where there is one (y_dot for y,
+y_ref_dot for y_ref, y_ref_ddot for y_ref_dot) and is 0 otherwise (y_dot, y_ref_ddot
+held).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from __future__ import annotations
 from dataclasses import fields
 from operator import itemgetter
 
-from fmu_support import Fmi2Slave, ShorterStep, SlaveFailure
+from model import Model, ShorterStep
 
 from pmlm_model import core
 from pmlm_model.interfaces import controller as interface
@@ -34,7 +34,7 @@ _pick = itemgetter(*_PICK)
 _H_STABLE = names(interface.VARIABLES, OUTPUT).index("h_stable")
 
 
-class RobustBoundedController(Fmi2Slave):
+class Controller(Model):
     """Robust bounded controller, eq (25), with the tan state transformation."""
 
     INTERFACE = interface
@@ -83,10 +83,7 @@ class RobustBoundedController(Fmi2Slave):
         self._last_control = None
 
     def _step(self, t, h):
-        h_stable = self._output_now(_H_STABLE)
-        if self._out_error is not None:
-            raise (ShorterStep if self._out_retry else SlaveFailure)(
-                f"the outputs cannot be computed: {self._out_error}")
+        h_stable = self._output_value(_H_STABLE)
         if h > h_stable:
             if not getattr(self, "_above", False):
                 self._above = True

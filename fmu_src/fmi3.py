@@ -1,16 +1,21 @@
-"""Shared plumbing of the PMLM FMI 3.0 slaves (pythonfmu3): variables from the interface table.
+"""The FMI 3.0 adapter of the PMLM FMUs (pythonfmu3): variables from the interface table,
+status codes, the life cycle, FMU state; co-simulation and Model Exchange.
+
+``slave_base(model, interface)`` puts a model of this folder (plant.py, ...) over the
+adapter ``Fmi3SlaveBase`` and pythonfmu3's ``CoSimulation`` or ``ModelExchange``; an
+FMU's slave module (written by pmlm_model.fmus.builder) is
+``Fmi3SlaveBase = slave_base(Plant, "me")`` and ``class PMLMPlant(Fmi3SlaveBase):``.
+The model's behaviour is model.py's and its own; nothing here knows a model.
 
 Bundled into every FMI 3.0 FMU under a private, content-stamped module name by
-``pmlm_model/fmus/builder3.py``, which rewrites the ``from pythonfmu3...``,
-``from pmlm_model import core`` and ``from pmlm_model.interfaces...`` imports below
-to the stamped copies and sets ``BUILD_STAMP``. The modelDescription.xml is written
+``pmlm_model/fmus/builder.py``, which rewrites the ``from pythonfmu3...``, ``from model
+import``, ``from pmlm_model import core`` and ``from pmlm_model.interfaces...`` imports
+below to the stamped copies and sets ``BUILD_STAMP``. The modelDescription.xml is written
 by the builder from the same interface table (value reference = row of the table),
 not by pythonfmu3.
 
-No equations live here: the slaves call ``core``.
-
 The FMI 3.0 boundary (docs/fmus.md, "FMI 3.0"): with the FMUs' x86_64-linux binary
-(pmlm_model/fmus/native/src/pmlm_fmi3.c) a Python exception in a callback is fmi3Error
+(pmlm_model/fmus/native) a Python exception in a callback is fmi3Error
 with its text logged and the instance stays usable; pythonfmu3 0.3.4's x86_64-windows
 DLL makes it fmi3Fatal and drops the instance. So nothing here raises in normal use.
 fmi3EnterInitializationMode's startTime arrives as ``setup_experiment(start_time)``
@@ -20,11 +25,13 @@ status fmi3Error (category ``logStatusError``) and refused: the previous value s
 cannot be honoured (an unknown value reference, a parameter set after
 initialisation, an output set) is logged the same way and changes nothing. Outputs
 that cannot be computed at a point (the controller's measured y outside the bounds
-at a solver's trial point) are logged and NaN in Model Exchange, so the host's solver
-rejects the point. Only what cannot be computed at all (m(t) <= 0 in the plant's
-derivatives, an invalid parameter set at exitInitializationMode) raises after logging
-its reason, so the call returns fmi3Error (fmi3Fatal with pythonfmu3's DLL) instead of
-the host integrating garbage.
+at a solver's trial point) are logged, held in co-simulation (and the doStep refused)
+and NaN in Model Exchange, so the host's solver rejects the point. A doStep that a
+shorter step may complete (the model's ``_shorter_step_may_succeed``) returns
+fmi3Discard, as FMI 2.0's fmi2Discard. Only what cannot be computed at all (m(t) <= 0
+in the plant's derivatives, an invalid parameter set at exitInitializationMode) raises
+after logging its reason, so the call returns fmi3Error (fmi3Fatal with pythonfmu3's
+DLL) instead of the host integrating garbage.
 """
 
 from __future__ import annotations
@@ -32,16 +39,18 @@ from __future__ import annotations
 import json
 import math
 
+from model import SlaveFailure
+from pythonfmu3.cosimulation import CoSimulation
 from pythonfmu3.enums import Fmi3Causality, Fmi3Status, Fmi3Variability
 from pythonfmu3.fmi3slave import Fmi3SlaveBase as _PythonFmu3Base
 from pythonfmu3.fmi3slave import Fmi3StepResult
-from pythonfmu3.modelexchange import Fmi3UpdateDiscreteStatesResult
+from pythonfmu3.modelexchange import ModelExchange
 from pythonfmu3.variables import Boolean, Enumeration, Float64, Int32, String
 
 from pmlm_model import core
 from pmlm_model.interfaces.var import BOOLEAN, INPUT, INTEGER, OUTPUT, REAL, STRING, Var
 
-#: The build's content hash (set by pmlm_model.fmus.builder3 when it bundles this file).
+#: The build's content hash (set by pmlm_model.fmus.builder when it bundles this file).
 BUILD_STAMP = "unbundled"
 #: Version of the FMU-state layout below.
 STATE_FORMAT = 1
@@ -82,23 +91,13 @@ class Fmi3SlaveBase(_PythonFmu3Base):
     It keeps pythonfmu3's name on purpose: pythonfmu3's binary finds the model
     class by the regular expression ``class X(... Fmi3SlaveBase ...):``.
 
-    Subclasses set ``INTERFACE`` (a module of pmlm_model.interfaces) and implement
-    ``_parameters()`` (the core's validated parameter object from ``self._val``)
-    and ``_compute_all()`` (every output at ``self.time``, the state and the inputs,
-    in table order). Model Exchange slaves with continuous states set ``STATES``
-    ((state, derivative) output names) and implement ``_derivatives()``.
+    The model (a ``model.Model`` before this class in the MRO, see ``slave_base``) gives
+    the behaviour: ``INTERFACE``, ``_parameters()``, ``_compute_all()`` (every output at
+    the current time, state and inputs, in table order), the states and the rest.
     """
 
-    INTERFACE = None
-    #: (state output, its derivative output) pairs, in state order
-    STATES: tuple[tuple[str, str], ...] = ()
-    #: nominal magnitude of each state (the tolerances' scale)
-    NOMINALS: tuple[float, ...] = ()
-    #: output name -> the states it depends on (ModelStructure); absent: all states
-    STATE_DEPENDS: dict[str, tuple[str, ...]] = {}
-    #: an output that cannot be computed at a point: its last value (True) or NaN (False:
-    #: Model Exchange, so that the host's solver rejects that trial point)
-    HOLD_ON_FAILURE = False
+    #: the FMI interface types this slave class serves
+    FMI_INTERFACES: tuple[str, ...] = ("CoSimulation",)
     author = "pmlm_model"
     license = "MIT"
 
@@ -115,11 +114,15 @@ class Fmi3SlaveBase(_PythonFmu3Base):
         self._bad: dict[str, str] = {}
         self._po = None
         self._initialized = False
-        self._cache: tuple | None = None
+        self._vals: tuple | None = None  # the outputs at the current point (None: not yet)
+        self._der: dict[str, float] = {}  # input derivatives: none reach an FMI 3.0 slave
+        #: an output that cannot be computed: its last value (co-simulation) or NaN (Model
+        #: Exchange, so that the host's solver rejects that trial point)
+        self._hold = "ModelExchange" not in self.FMI_INTERFACES
         outs = [v for v in self.VARIABLES if v.causality == OUTPUT]
         self._out_index = {v.name: i for i, v in enumerate(outs)}
+        self._out_names = tuple(self._out_index)
         self._last = [_PLACEHOLDER[v.type] for v in outs]
-        self._x = [0.0] * len(self.STATES)
         self._by_vr: dict[int, Var] = {}
         for vr, var in enumerate(self.VARIABLES):
             if var.causality != OUTPUT:
@@ -152,51 +155,54 @@ class Fmi3SlaveBase(_PythonFmu3Base):
         self._error(what)
         raise FmiError(f"{self.modelName} '{self.instance_name}': {call} failed") from None
 
+    def _warning(self, msg: str) -> None:
+        self.log(f"{self.modelName} '{self.instance_name}' at t = {self.time!r} s: {msg}",
+                 Fmi3Status.warning, "logStatusWarning")
+
+    @property
+    def _t(self) -> float:
+        """The FMU's time (pythonfmu3's ``time``), by the name the models use."""
+        return self.time
+
+    @_t.setter
+    def _t(self, t: float) -> None:
+        self.time = t
+
     def _params(self):
         po = self._po
         if po is None:
             po = self._po = self._parameters()
         return po
 
-    def _parameters(self):
-        raise NotImplementedError
+    def _checked_outputs(self) -> tuple:
+        """Every output at the current point, computed once per point (raise
+        core.PMLMError, SlaveFailure for a non-finite value)."""
+        vals = self._vals
+        if vals is None:
+            vals = tuple(self._compute_all())
+            for i, x in enumerate(vals):
+                if isinstance(x, float) and not math.isfinite(x):
+                    raise SlaveFailure(f"output {self._out_names[i]} = {x!r} is not finite")
+            self._last = list(vals)
+            self._vals = vals
+        return vals
 
-    def _compute_all(self) -> tuple:
-        raise NotImplementedError
-
-    def _derivatives(self) -> list[float]:
-        return []
-
-    def _state_values(self) -> list[float]:
-        """The states at this point: y0-style parameters before initialisation."""
-        return list(self._x)
+    def _output_value(self, i: int):
+        """Output ``i`` at the current point (raise core.PMLMError if it cannot be computed)."""
+        return self._checked_outputs()[i]
 
     def _outputs(self) -> tuple:
-        """Every output at the current point (computed once per point)."""
-        cache = self._cache
-        if cache is None:
-            try:
-                cache = tuple(self._compute_all())
-            except core.PMLMError as exc:
-                return self._failed(exc)
-            except Exception as exc:  # noqa: BLE001 - never let pythonfmu3 see an exception
-                return self._failed(f"computing the outputs failed: {exc!r}")
-            for i, x in enumerate(cache):
-                if isinstance(x, float) and not math.isfinite(x):
-                    return self._failed(f"output {self._out_names()[i]} = {x!r} is not finite")
-            self._last = list(cache)
-            self._cache = cache
-        return cache
-
-    def _failed(self, what: object) -> tuple:
-        """The outputs at a point where they cannot be computed (logged as fmi3Error)."""
-        self._error(what)
-        if self.HOLD_ON_FAILURE:
+        """Every output at the current point; where they cannot be computed, logged and
+        held (co-simulation) or NaN (Model Exchange)."""
+        try:
+            return self._checked_outputs()
+        except core.PMLMError as exc:
+            self._error(exc)
+        except Exception as exc:  # noqa: BLE001 - never let pythonfmu3 see an exception
+            self._error(f"computing the outputs failed: {exc!r}")
+        if self._hold:
             return tuple(self._last)
         return tuple(math.nan if isinstance(x, float) else x for x in self._last)
-
-    def _out_names(self) -> tuple[str, ...]:
-        return tuple(self._out_index)
 
     def _get(self, kind: str, vrs) -> list:
         out = []
@@ -241,7 +247,7 @@ class Fmi3SlaveBase(_PythonFmu3Base):
                 continue
             self._bad.pop(var.name, None)
             self._val[var.name] = value
-            self._cache = None
+            self._vals = None
             if var.causality != INPUT:
                 self._po = None
 
@@ -285,18 +291,14 @@ class Fmi3SlaveBase(_PythonFmu3Base):
                         f"(refused, the time stays {self.time!r} s)")
             return
         self.time = t
-        self._cache = None
+        self._vals = None
 
     def enter_initialization_mode(self):
         self._initialized = False
 
-    def _initialize(self) -> None:
-        """Validate the parameters and set the initial state (raise core.PMLMError)."""
-        self._params()
-
     def exit_initialization_mode(self):
         self._po = None
-        self._cache = None
+        self._vals = None
         if self._bad:
             self._fail(f"exitInitializationMode refused: {next(iter(self._bad.values()))}",
                        "exitInitializationMode")
@@ -306,60 +308,7 @@ class Fmi3SlaveBase(_PythonFmu3Base):
             self._fail(exc, "exitInitializationMode")
         self._initialized = True
 
-    def set_time(self, time):
-        t = float(time)
-        if not math.isfinite(t):
-            self._error(f"fmi3SetTime({t!r}): not a finite time (refused)")
-            return
-        if t != self.time:
-            self.time = t
-            self._cache = None
-
-    # -- Model Exchange ------------------------------------------------------------
-
-    def get_number_of_continuous_states(self) -> int:
-        return len(self.STATES)
-
-    def get_continuous_states(self) -> list[float]:
-        return self._state_values()
-
-    def set_continuous_states(self, values):
-        x = [float(v) for v in values]
-        if len(x) != len(self.STATES) or not all(math.isfinite(v) for v in x):
-            self._error(f"fmi3SetContinuousStates({x!r}) refused: {len(self.STATES)} finite "
-                        "values expected")
-            return
-        self._x = x
-        self._cache = None
-
-    def get_continuous_state_derivatives(self) -> list[float]:
-        if not self.STATES:
-            return []
-        try:
-            dx = [float(d) for d in self._derivatives()]
-        except core.PMLMError as exc:
-            self._fail(exc, "fmi3GetContinuousStateDerivatives")
-        if not all(math.isfinite(d) for d in dx):
-            self._fail(f"the state derivatives {dx!r} are not finite",
-                       "fmi3GetContinuousStateDerivatives")
-        return dx
-
-    def get_nominals_of_continuous_states(self, size: int) -> list[float]:
-        return list(self.NOMINALS) if self.NOMINALS else [1.0] * size
-
-    def _next_event(self, t: float) -> float | None:
-        """The first time event after ``t`` (a discontinuity in time), None if none."""
-        return None
-
-    def update_discrete_states(self):
-        nxt = self._next_event(self.time) if self._initialized else None
-        return Fmi3UpdateDiscreteStatesResult(nextEventTimeDefined=nxt is not None,
-                                              nextEventTime=nxt if nxt is not None else 0.0)
-
     # -- co-simulation -------------------------------------------------------------
-
-    def _step(self, t: float, h: float) -> None:
-        """Advance the slave from t to t + h (raise core.PMLMError; state unchanged then)."""
 
     def do_step(self, current_time, step_size):
         """fmi3DoStep: fmi3Error (logged, nothing moves) for a step that cannot run."""
@@ -379,6 +328,9 @@ class Fmi3SlaveBase(_PythonFmu3Base):
             try:
                 self._step(t, h)
             except core.PMLMError as exc:
+                if self._shorter_step_may_succeed(exc):
+                    self._error(f"doStep({t!r}, {h!r}) discarded: {exc}")
+                    return Fmi3StepResult(status=Fmi3Status.discard)
                 why = str(exc)
             except Exception as exc:  # noqa: BLE001 - never let pythonfmu3 see an exception
                 why = f"doStep failed: {exc!r}"
@@ -386,29 +338,21 @@ class Fmi3SlaveBase(_PythonFmu3Base):
             self._error(f"doStep({t!r}, {h!r}) refused: {why}")
             return Fmi3StepResult(status=Fmi3Status.error)
         self.time = t + h
-        self._cache = None
+        self._vals = None
         return Fmi3StepResult(status=Fmi3Status.ok)
-
-    def _extra_state(self) -> dict:
-        return {}
-
-    def _restore(self, extra: dict) -> None:
-        pass
 
     # -- FMU state -------------------------------------------------------------------
 
     def _get_fmu_state(self):
         return {"model": self.modelName, "build": BUILD_STAMP, "format": STATE_FORMAT,
                 "t": self.time, "values": dict(self._val), "bad": dict(self._bad),
-                "initialized": self._initialized, "x": list(self._x),
-                "extra": self._extra_state()}
+                "initialized": self._initialized, "extra": self._extra_state()}
 
     def _set_fmu_state(self, state):
         ok = (isinstance(state, dict) and state.get("model") == self.modelName
               and state.get("build") == BUILD_STAMP and state.get("format") == STATE_FORMAT
               and isinstance(state.get("values"), dict)
-              and set(state["values"]) == set(self._val)
-              and len(state.get("x", ())) == len(self.STATES))
+              and set(state["values"]) == set(self._val))
         if not ok:
             what = (f"{state.get('model')!r} build {state.get('build')!r}"
                     if isinstance(state, dict) else type(state).__name__)
@@ -419,9 +363,8 @@ class Fmi3SlaveBase(_PythonFmu3Base):
         self._val = dict(state["values"])
         self._bad = dict(state["bad"])
         self._initialized = bool(state["initialized"])
-        self._x = [float(v) for v in state["x"]]
         self._po = None
-        self._cache = None
+        self._vals = None
         self._restore(state.get("extra") or {})
 
     @staticmethod
@@ -436,7 +379,14 @@ class Fmi3SlaveBase(_PythonFmu3Base):
             return {"model": None}  # refused (logged) by fmi3SetFMUState
 
 
-def next_breakpoint(points, t: float) -> float | None:
-    """The first of ``points`` after ``t`` (beyond a relative 1e-12), None if none."""
-    later = [p for p in points if p > t + 1e-12 * max(1.0, abs(t))]
-    return min(later) if later else None
+def slave_base(model: type, interface: str) -> type:
+    """The base of one FMU's slave class: ``model`` (a model.Model) over
+    ``Fmi3SlaveBase`` and pythonfmu3's ``CoSimulation`` ("cs") or ``ModelExchange``
+    ("me")."""
+    kind = {"cs": CoSimulation, "me": ModelExchange}[interface]
+
+    class Base(model, Fmi3SlaveBase, kind):
+        FMI_INTERFACES = (kind.__name__,)
+
+    Base.__name__ = Base.__qualname__ = f"{model.__name__}Fmi3{interface.capitalize()}"
+    return Base

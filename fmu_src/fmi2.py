@@ -1,14 +1,19 @@
-"""Shared plumbing of the PMLM FMU slaves: variables from the interface table, errors, state.
+"""The FMI 2.0 adapter of the PMLM FMUs (pythonfmu): variables from the interface table,
+status codes, the life cycle, FMU state; co-simulation and Model Exchange.
 
-This file is bundled into every FMU under a private, content-stamped module
-name (see ``pmlm_model/fmus/builder.py``); the ``from pythonfmu...``,
-``from pmlm_model import core`` and ``from pmlm_model.interfaces...`` imports
-below are rewritten to the stamped copies at build time, and ``BUILD_STAMP`` is
-set to the build's hash, so an FMU never uses whatever ``pmlm_model`` or
-``pythonfmu`` the host process imported first.
+``slave_base(model, interface)`` puts a model of this folder (plant.py, ...) over the
+adapter ``Fmi2Slave``; an FMU's slave module (written by pmlm_model.fmus.builder) is
+``Fmi2Slave = slave_base(Plant, "cs")`` and ``class PMLMPlant(Fmi2Slave):`` (the line
+pythonfmu's own binary looks for). The model's behaviour is model.py's and its own;
+nothing here knows a model.
 
-No equations live here: the slaves call ``core``. No module-level mutable
-state: everything below is a constant, a function or a class.
+This file is bundled into every FMI 2.0 FMU under a private, content-stamped module
+name; the ``from pythonfmu...``, ``from model import``, ``from pmlm_model import core``
+and ``from pmlm_model.interfaces...`` imports below are rewritten to the stamped copies
+at build time, and ``BUILD_STAMP`` is set to the build's hash, so an FMU never uses
+whatever ``pmlm_model`` or ``pythonfmu`` the host process imported first.
+
+No module-level mutable state: everything below is a constant, a function or a class.
 
 The FMI 2.0 boundary, within what pythonfmu 0.7.0 allows (see docs/fmus.md,
 "Errors"): ``do_step`` returning False is fmi2Discard, and a Python exception in
@@ -36,11 +41,16 @@ adaptive retry, docs/design.md "Co-simulation algorithms"):
   FMU's current time: fmi2Error, nothing moves;
 - m(t) <= 0 within the step, or an output that cannot be computed (an
   exception in the core, or a non-finite value): fmi2Error, the outputs keep
-  their last finite values (never NaN);
+  their last finite values (never NaN; Model Exchange: NaN, so that the host's
+  solver rejects that trial point);
 - a doStep that a shorter step may complete (``_shorter_step_may_succeed``: the
   controller's measured y outside (y_min, y_max) after a trial step that left
   the bound, the plant's integrator giving up over a long step): fmi2Discard,
   nothing moves.
+
+Model Exchange (``FMI_INTERFACES`` = ("ModelExchange",)): the continuous-time calls
+are model.py's (set_time, the continuous states and their derivatives, the time
+events of update_discrete_states), the rest is as for co-simulation.
 
 Input and output derivatives (FMI 2.0 section 4.2.1), where the interface table's
 ``CAPABILITIES`` declares them: ``set_real_input_derivatives`` (canInterpolateInputs;
@@ -58,6 +68,7 @@ from __future__ import annotations
 import json
 import math
 
+from model import ShorterStep, SlaveFailure
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.fmi2slave import Fmi2Slave as _PythonFmuSlave
@@ -86,14 +97,6 @@ INSTANTIATED, INITIALIZATION, STEP, TERMINATED = "instantiated", "initialization
 #: Relative tolerance on currentCommunicationPoint against the FMU's time.
 TIME_TOLERANCE = 1e-9
 _INF = math.inf
-
-
-class SlaveFailure(core.PMLMError):
-    """A failure found by the FMU wrapper itself (non-finite input or result)."""
-
-
-class ShorterStep(SlaveFailure):
-    """A doStep failure that a shorter communication step may avoid (fmi2Discard)."""
 
 
 class FmiError(Exception):
@@ -133,16 +136,14 @@ def _state_dict(state: tuple) -> dict:
 class Fmi2Slave(_PythonFmuSlave):
     """pythonfmu's Fmi2Slave plus the table-driven plumbing common to all PMLM FMUs.
 
-    It keeps pythonfmu's name on purpose: pythonfmu's loader finds the model
-    class by the regular expression ``class X(Fmi2Slave):`` in the slave module.
+    It keeps pythonfmu's name on purpose: pythonfmu's binary finds the model class by
+    the regular expression ``class X(Fmi2Slave):`` in the slave module, the native one
+    by the deepest class named Fmi2Slave in its MRO.
 
-    Subclasses set ``INTERFACE`` (a module of pmlm_model.interfaces: MODEL_NAME,
-    DESCRIPTION, DEFAULT_EXPERIMENT, VARIABLES) and implement ``_parameters()``
-    (the core's validated parameter object, built from ``self._val``; read it
-    through ``_params()``, which builds it once), ``_initialize()``,
-    ``_step(t, h)`` and ``_compute_all()`` (every output at the current time,
-    state and inputs, in table order; ``_fresh_outputs()`` may give some at once);
-    ``_extra_state()`` / ``_restore(extra)`` carry what is not a variable.
+    The model (a ``model.Model`` before this class in the MRO, see ``slave_base``)
+    gives the behaviour: ``INTERFACE``, ``_parameters()`` (read through ``_params()``,
+    which builds it once), ``_initialize()``, ``_step(t, h)``, ``_compute_all()``,
+    ``_fresh_outputs()``, ``_extra_state()`` / ``_restore(extra)`` and the rest.
 
     Cost model: the parameter object is built once (parameters are fixed after
     initialisation) and an FMU state keeps a reference to it, so a rollback
@@ -156,9 +157,8 @@ class Fmi2Slave(_PythonFmuSlave):
     rare cases (parameters, bounded inputs, unknown references).
     """
 
-    INTERFACE = None  #: the interface module of pmlm_model.interfaces
-    #: False if the outputs depend on the inputs and parameters only (not on time or state)
-    TIME_DEPENDENT_OUTPUTS = True
+    #: the FMI 2.0 interface types this slave class serves (fmi2Instantiate's fmuType)
+    FMI_INTERFACES: tuple[str, ...] = ("CoSimulation",)
     author = "pmlm_model"
     license = "MIT"
 
@@ -261,6 +261,9 @@ class Fmi2Slave(_PythonFmuSlave):
         self._real_inputs = {v.name for v in self.VARIABLES
                              if v.causality == INPUT and v.type == REAL}
         self._out_position = {name: j for j, name in enumerate(self._out_names)}
+        #: an output that cannot be computed: its last finite value (co-simulation) or NaN
+        #: (Model Exchange: the host's solver rejects that trial point)
+        self._hold = "ModelExchange" not in self.FMI_INTERFACES
         self._invalidate()
 
     # -- variable access -------------------------------------------------------
@@ -352,7 +355,7 @@ class Fmi2Slave(_PythonFmuSlave):
                 continue
             if real[j] and not math.isfinite(x):
                 bad = bad or f"output {self._out_names[j]} = {x!r} is not a finite number"
-                x = last[j]
+                x = last[j] if self._hold else math.nan
             else:
                 last[j] = x
             vals[j] = x
@@ -371,15 +374,24 @@ class Fmi2Slave(_PythonFmuSlave):
     def _fail_output(self, vals: list, i: int, msg: str):
         for j in range(self._n_out):
             if vals[j] is None:
-                vals[j] = self._last[j]
+                vals[j] = self._last[j] if self._hold or not self._out_real[j] else math.nan
         self._out_error = self._error(msg)
         return vals[i]
 
     def _output_now(self, i: int):
-        """Output ``i`` at the current point (for the slaves' own use)."""
+        """Output ``i`` at the current point (held where it cannot be computed)."""
         vals = self._vals
         v = vals[i] if vals is not None else None
         return v if v is not None else self._output(i)
+
+    def _output_value(self, i: int):
+        """Output ``i`` at the current point; raise ShorterStep (a shorter step may pass)
+        or SlaveFailure if the outputs cannot be computed there."""
+        x = self._output_now(i)
+        if self._out_error is not None:
+            raise (ShorterStep if self._out_retry else SlaveFailure)(
+                f"the outputs cannot be computed: {self._out_error}")
+        return x
 
     def _error(self, exc: object) -> str:
         """Log an fmi2Error message naming the model, instance, time and the fault."""
@@ -572,29 +584,7 @@ class Fmi2Slave(_PythonFmuSlave):
             out.append(x)
         return out
 
-    def _rate(self, name: str, default: float = 0.0) -> float:
-        """The rate of input ``name`` for the next doStep (``default`` if none was set)."""
-        return self._der.get(name, default)
-
-    # -- hooks for subclasses ----------------------------------------------------
-
-    def _output_rates(self) -> tuple:
-        """The time derivative of every output at the current point, in table order
-        (maxOutputDerivativeOrder >= 1; raise core.PMLMError)."""
-        raise NotImplementedError
-
-    def _output_rates_of(self, names: list[str]) -> list[float]:
-        """The time derivatives of the outputs ``names`` at the current point (default:
-        picked from ``_output_rates``; a slave may compute fewer)."""
-        rates = self._output_rates()
-        position = self._out_position
-        return [rates[position[n]] for n in names]
-
-    def _shorter_step_may_succeed(self, exc: Exception) -> bool:
-        """True if the failure ``exc`` of a doStep or of an output may pass with a shorter
-        communication step from the same state (doStep returns fmi2Discard), False if no
-        step can succeed (fmi2Error)."""
-        return isinstance(exc, ShorterStep)
+    # -- what the models use -------------------------------------------------------
 
     def _invalidate(self) -> None:
         """A parameter changed: drop the parameter object (rebuilt on next use)."""
@@ -606,30 +596,6 @@ class Fmi2Slave(_PythonFmuSlave):
         if po is None:
             po = self._po = self._parameters()
         return po
-
-    def _parameters(self):
-        """Build and validate the core's parameter object from ``self._val``."""
-        raise NotImplementedError
-
-    def _initialize(self) -> None:
-        """Validate parameters and set the initial state (raise core.PMLMError)."""
-
-    def _step(self, t: float, h: float) -> None:
-        """Advance from t to t + h (raise core.PMLMError; leave the state unchanged then)."""
-
-    def _fresh_outputs(self) -> list:
-        """The outputs of a new point before any is computed (None: not yet)."""
-        return [None] * self._n_out
-
-    def _compute_all(self) -> tuple:
-        """Every output at the current point, in table order (raise core.PMLMError)."""
-        raise NotImplementedError
-
-    def _extra_state(self) -> dict:
-        return {}
-
-    def _restore(self, extra: dict) -> None:
-        pass
 
     # -- FMI callbacks -----------------------------------------------------------
 
@@ -834,3 +800,15 @@ class Fmi2Slave(_PythonFmuSlave):
         except (UnicodeDecodeError, ValueError) as exc:
             raise ValueError(f"these {len(data)} bytes are not a serialized PMLM FMU state: "
                              f"{exc}") from None
+
+
+def slave_base(model: type, interface: str) -> type:
+    """The base of one FMU's slave class: ``model`` (a model.Model) over ``Fmi2Slave``,
+    serving the FMI 2.0 ``interface`` "cs" (CoSimulation) or "me" (ModelExchange)."""
+    served = {"cs": ("CoSimulation",), "me": ("ModelExchange",)}[interface]
+
+    class Base(model, Fmi2Slave):
+        FMI_INTERFACES = served
+
+    Base.__name__ = Base.__qualname__ = f"{model.__name__}Fmi2{interface.capitalize()}"
+    return Base
