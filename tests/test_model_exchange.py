@@ -1,15 +1,20 @@
-"""The model-exchange algorithm: the paper loop through the FMI 3.0 Model Exchange FMUs."""
+"""The model-exchange algorithm: the paper loop through the Model Exchange FMUs, FMI 3.0
+(the default) and FMI 2.0 (``experiment.model_exchange_fmi = "2.0"``)."""
 
 from __future__ import annotations
 
+import ctypes
 import json
+import sys
+from pathlib import Path
 
 import pytest
+from fmpy import extract
 
-pytest.importorskip("pythonfmu3")
-
-from pmlm_model.cli import main  # noqa: E402
-from pmlm_model.cosim.algorithms import ALGORITHMS  # noqa: E402
+from pmlm_model.bundled import scenarios_dir
+from pmlm_model.cli import main
+from pmlm_model.cosim.algorithms import ALGORITHMS
+from pmlm_model.fmus.builder import build_fmus
 
 
 def test_registered() -> None:
@@ -17,11 +22,28 @@ def test_registered() -> None:
     assert a.model_exchange and a.variable_step
 
 
-def test_paper_sine_constrained_equals_the_reference(tmp_path) -> None:
+def _scenario(fmi: str, tmp_path: Path) -> str:
+    """paper_sim_sine_constrained, its Model Exchange FMUs of FMI version ``fmi``."""
+    if fmi == "3.0":
+        pytest.importorskip("pythonfmu3")
+        return "paper_sim_sine_constrained"
+    plant = build_fmus(["PMLMPlant"], dest=tmp_path / "me2", interface="me")[0]
+    lib = Path(extract(str(plant)), "binaries", "linux64", "PMLMPlant.so")
+    if sys.platform != "linux" or not hasattr(ctypes.CDLL(str(lib)), "fmi2GetDerivatives"):
+        pytest.skip("this FMI 2.0 binary has no Model Exchange entry points")
+    text = (scenarios_dir() / "paper_sim_sine_constrained.toml").read_text(encoding="utf-8")
+    path = tmp_path / "paper_sim_sine_constrained.toml"
+    path.write_text(text.replace("[experiment]\n", '[experiment]\nmodel_exchange_fmi = "2.0"\n',
+                                 1), encoding="utf-8")
+    return str(path)
+
+
+@pytest.mark.parametrize("fmi", ["3.0", "2.0"])
+def test_paper_sine_constrained_equals_the_reference(fmi, tmp_path) -> None:
     """``pmlm run paper_sim_sine_constrained --algorithm model-exchange``: no coupling
     error, so the FMUs give the monolithic reference's answer to 1e-7 m over 25 s."""
     out = tmp_path / "me"
-    code = main(["run", "paper_sim_sine_constrained", "--algorithm", "model-exchange",
+    code = main(["run", _scenario(fmi, tmp_path), "--algorithm", "model-exchange",
                  "--out", str(out), "--no-plots", "--quiet"])
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())

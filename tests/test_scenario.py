@@ -78,6 +78,8 @@ BAD = [
     ("stop = 0.1", 'stop = "soon"', ["experiment.stop", "a finite number", "soon"]),
     ("stop = 0.1", "stop = 0.0", ["experiment.stop", "> start"]),
     ("step = 1e-4", "step = 0.0", ["experiment.step", "> 0"]),
+    ("step = 1e-4", 'step = 1e-4\nmodel_exchange_fmi = "2"',
+     ["experiment.model_exchange_fmi", '"2.0" or "3.0"']),
     ("step = 1e-4", "step = -1e-3", ["experiment.step", "> 0"]),
     ('type = "Trajectory"', 'type = "Trajectroy"', ["fmus.trajectory.type", "FMU type",
                                                    "Trajectroy"]),

@@ -7,7 +7,8 @@ budget), combinations.py (the load checks across instances), progress.py):
 
     scenario.py      the scenario file, validated into a frozen Scenario (data)
     fmi.py           the FMI 2.0 binding of one instance (Slave) and the FMU log
-    fmi3.py          the FMI 3.0 Model Exchange binding of one instance (MEInstance)
+    fmi3.py          the Model Exchange bindings of one instance (MEInstance: FMI 3.0,
+                     ME2Instance: FMI 2.0)
     system.py        the scenario's FMU instances, loaded and initialised
     plan.py          the coupling plan, compiled once: ports, buffers, links, the
                      Gauss-Seidel order, the output grid
@@ -20,7 +21,7 @@ budget), combinations.py (the load checks across instances), progress.py):
     trapezoidal.py   the second-order implicit coupling
     algorithms.py    their registry, by name (read where the plan is compiled)
     results.py       RunResult: checks, metrics, the verdict line
-    model_exchange.py  the model-exchange algorithm: FMI 3.0 Model Exchange FMUs under
+    model_exchange.py  the model-exchange algorithm: FMI 3.0 or 2.0 Model Exchange FMUs under
                      one stiff solver (run_model_exchange)
     master.py        a run (run_scenario)
     reference.py     the scenario on the monolithic reference (analysis/monolithic.py)

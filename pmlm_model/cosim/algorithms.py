@@ -32,7 +32,7 @@ class Algorithm:
     stable_above_h_stable: bool
     #: True if the step control reads the ``h_stable`` outputs every step
     uses_h_stable: bool = False
-    #: True: runs FMI 3.0 Model Exchange FMUs itself (model_exchange.py), not a plan's steps
+    #: True: runs Model Exchange FMUs itself (model_exchange.py), not a plan's steps
     model_exchange: bool = False
 
 
@@ -48,7 +48,8 @@ ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
     Algorithm("implicit2", "as implicit, the controller output interpolated linearly over the "
               "step where the FMUs can (trapezoidal, second order)", TrapezoidalStep, True,
               True),
-    Algorithm("model-exchange", "FMI 3.0 Model Exchange FMUs under one stiff solver (Radau), "
+    Algorithm("model-exchange", "Model Exchange FMUs (FMI 3.0; 2.0 with "
+              "experiment.model_exchange_fmi) under one stiff solver (Radau), "
               "no communication step", lambda: None, True, True, model_exchange=True),
 )}
 

@@ -1,4 +1,5 @@
-"""The model-exchange algorithm: a scenario through FMI 3.0 Model Exchange FMUs.
+"""The model-exchange algorithm: a scenario through Model Exchange FMUs (FMI 3.0 by
+default, FMI 2.0 with ``experiment.model_exchange_fmi = "2.0"``).
 
 No communication step: every FMU's continuous states (the plant's y, y_dot) are
 integrated together by one stiff solver (scipy's Radau), and at every right-hand side
@@ -29,7 +30,7 @@ from fmpy import read_model_description
 
 from .errors import FMUCallError, RunError, ScenarioError
 from .fmi import FmuLog
-from .fmi3 import MEInstance
+from .fmi3 import ME_INSTANCES, MEInstance
 from .plan import gauss_seidel_order, output_grid
 from .results import RunResult, evaluate
 from .scenario import Scenario
@@ -43,19 +44,22 @@ ATOL = 1e-12
 METHOD = "Radau"
 
 
-def model_exchange_fmus(fmu_paths: dict[str, Path] | None) -> dict[str, Path]:
-    """The FMI 3.0 Model Exchange FMUs to run: ``fmu_paths`` if they are ones, else the
-    current build in the user cache (pmlm_model.fmus.builder, built if needed)."""
+def model_exchange_fmus(fmu_paths: dict[str, Path] | None,
+                        fmi: str = "3.0") -> dict[str, Path]:
+    """The Model Exchange FMUs to run: ``fmu_paths`` if they are ones (of either FMI
+    version), else the current build of FMI version ``fmi`` in the user cache
+    (pmlm_model.fmus.builder, built if needed)."""
     if fmu_paths:
         try:
             mds = [read_model_description(str(p)) for p in fmu_paths.values()]
         except Exception:  # noqa: BLE001 - not readable: the cache's FMUs are used
             mds = []
-        if mds and all(md.fmiVersion == "3.0" and md.modelExchange is not None for md in mds):
+        if mds and all(md.fmiVersion in ME_INSTANCES and md.modelExchange is not None
+                       for md in mds):
             return dict(fmu_paths)
     from ..fmus.builder import ensure_fmus
 
-    return ensure_fmus(fmi="3.0", interface="me")
+    return ensure_fmus(fmi=fmi, interface="me")
 
 
 class _Port:
@@ -87,9 +91,11 @@ class ModelExchangeRun:
                 raise ScenarioError(sc.source, f"fmus.{inst.name}.type",
                                     f"a built FMU ({', '.join(fmu_paths)})", inst.type)
             path = Path(fmu_paths[inst.type])
-            # (fmu_file.py checks FMI 2.0 files only)
-            self.instances[inst.name] = MEInstance(inst.name, inst.type, path,
-                                                   unpacked(path), self.log)
+            # (fmu_file.py checks FMI 2.0 co-simulation files only)
+            binding = ME_INSTANCES.get(read_model_description(str(path)).fmiVersion,
+                                       ME_INSTANCES["3.0"])
+            self.instances[inst.name] = binding(inst.name, inst.type, path, unpacked(path),
+                                                self.log)
         check_names(self.sc, self.instances)
 
     def initialize(self, start: float, stop: float) -> None:
@@ -207,8 +213,8 @@ def run_model_exchange(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
     (as master.run_scenario). An FMU failure stops the run and keeps what was recorded."""
     from scipy.integrate import solve_ivp  # here: a co-simulation run needs no scipy
 
-    paths = model_exchange_fmus(fmu_paths)
     ex = sc.experiment
+    paths = model_exchange_fmus(fmu_paths, ex.model_exchange_fmi)
     grid = output_grid(ex, True)
     t_out = ex.start + grid.interval * np.arange(grid.points + 1)
     t_out[-1] = ex.stop

@@ -10,6 +10,8 @@ required)::
                     output_interval (s, recording decimation; adaptive: the output grid)
                     adaptive/implicit/implicit2: tolerance (relative), abs_tolerance (absolute),
                     min_step, max_step (s); ``step`` is then the first step tried
+                    model-exchange: model_exchange_fmi = "3.0" (default) | "2.0", the FMI
+                    version of the Model Exchange FMUs it runs
     [fmus.NAME]     type = "PMLMPlant" | "RobustBoundedController" | "Trajectory" | "Disturbance"
                     parameters = { Kp = 120.0, ... }   (the FMUs' parameter names)
     [[connections]] from = "plant.y", to = "controller.y"
@@ -119,6 +121,8 @@ class Experiment:
     max_steps: int = 10_000_000
     #: memory budget (GiB) of the recording (budget.py)
     max_memory: float = DEFAULT_MAX_MEMORY
+    #: the FMI version of the Model Exchange FMUs of the model-exchange algorithm
+    model_exchange_fmi: str = "3.0"
 
     @property
     def decimation(self) -> int:
@@ -389,7 +393,7 @@ def _parse_experiment(src: str, data: dict[str, Any]) -> Experiment:
     ex = table(src, "experiment", data["experiment"])
     only(src, "experiment", ex, ("start", "stop", "step", "algorithm", "output_interval",
                                   "tolerance", "abs_tolerance", "min_step", "max_step",
-                                  "max_steps", "max_memory"))
+                                  "max_steps", "max_memory", "model_exchange_fmi"))
     for k in ("stop", "step"):
         if k not in ex:
             raise ScenarioError(src, f"experiment.{k}", "a number (required)")
@@ -410,6 +414,11 @@ def _parse_experiment(src: str, data: dict[str, Any]) -> Experiment:
     if "max_memory" in ex:
         control["max_memory"] = number(src, "experiment.max_memory", ex["max_memory"],
                                        positive=True)
+    if "model_exchange_fmi" in ex:
+        fmi = string(src, "experiment.model_exchange_fmi", ex["model_exchange_fmi"])
+        if fmi not in ("2.0", "3.0"):
+            raise ScenarioError(src, "experiment.model_exchange_fmi", '"2.0" or "3.0"', fmi)
+        control["model_exchange_fmi"] = fmi
     experiment = Experiment(start, stop, step, algorithm, out_iv, **control)
     if not experiment.min_step <= experiment.max_step:
         raise ScenarioError(src, "experiment.min_step",
