@@ -157,16 +157,9 @@ class Fmi2Slave(_PythonFmuSlave):
     rare cases (parameters, bounded inputs, unknown references).
     """
 
-    #: the FMI 2.0 interface types this slave class serves (fmi2Instantiate's fmuType)
-    FMI_INTERFACES: tuple[str, ...] = ("CoSimulation",)
-    author = "pmlm_model"
-    license = "MIT"
-
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        iface = self.INTERFACE
-        if self.modelName != iface.MODEL_NAME:
-            raise TypeError(f"class {self.modelName} implements {iface.MODEL_NAME}")
+        iface = self._interface()
         self.VARIABLES: tuple[Var, ...] = iface.VARIABLES
         start, stop, step = iface.DEFAULT_EXPERIMENT
         self.default_experiment = DefaultExperiment(start, stop, step)

@@ -96,16 +96,9 @@ class Fmi3SlaveBase(_PythonFmu3Base):
     the current time, state and inputs, in table order), the states and the rest.
     """
 
-    #: the FMI interface types this slave class serves
-    FMI_INTERFACES: tuple[str, ...] = ("CoSimulation",)
-    author = "pmlm_model"
-    license = "MIT"
-
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        iface = self.INTERFACE
-        if self.modelName != iface.MODEL_NAME:
-            raise TypeError(f"class {self.modelName} implements {iface.MODEL_NAME}")
+        iface = self._interface()
         self.author, self.license = type(self).author, type(self).license
         self.description = iface.DESCRIPTION
         self.time = 0.0

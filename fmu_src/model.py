@@ -64,6 +64,10 @@ class Model:
     """
 
     INTERFACE = None  #: the interface module of pmlm_model.interfaces
+    #: the FMI interface types the slave class serves (set by the adapters' slave_base)
+    FMI_INTERFACES: tuple[str, ...] = ("CoSimulation",)
+    author = "pmlm_model"
+    license = "MIT"
     #: False if the outputs depend on the inputs and parameters only (not on time or state)
     TIME_DEPENDENT_OUTPUTS = True
     #: (state output, its derivative output) pairs, in state order (Model Exchange)
@@ -72,6 +76,13 @@ class Model:
     NOMINALS: tuple[float, ...] = ()
     #: output name -> the states it depends on (ModelStructure); absent: all states
     STATE_DEPENDS: dict[str, tuple[str, ...]] = {}
+
+    def _interface(self):
+        """The interface module, checked against the slave class's name (the FMU's)."""
+        iface = self.INTERFACE
+        if self.modelName != iface.MODEL_NAME:
+            raise TypeError(f"class {self.modelName} implements {iface.MODEL_NAME}")
+        return iface
 
     # -- hooks -------------------------------------------------------------------------
 
