@@ -1,7 +1,9 @@
-"""Building the FMUs: the pythonfmu packaging of fmu_src/ with the core and the
-interface tables bundled (builder.py), their documentation/ folder (docs.py), the
-per-user cache keyed by the sources' digest (cache.py) and the FMUs' own linux64
-binary, which replaces pythonfmu's wrapper (native/).
+"""Building the FMUs: the packaging of fmu_src/'s models over the standard's adapter,
+with the core and the interface tables bundled, FMI 2.0 or 3.0, co-simulation or Model
+Exchange (builder.py: ``build_fmus`` / ``ensure_fmus`` with ``fmi`` and ``interface``),
+their documentation/ folder (docs.py), the per-user cache keyed by the sources' digest
+(cache.py) and the FMUs' own linux binaries, which replace pythonfmu's and pythonfmu3's
+wrappers (native/).
 
 Imports: ``core``, ``interfaces``, ``bundled``; never ``cosim`` or anything above it.
 """
