@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import re
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -233,3 +237,73 @@ def test_docs_tables_match_the_interfaces():
         "docs/fmus.md is out of date: run `python build_fmus.py --docs`"
     )
 
+
+
+# -- the standard and the interface as data ----------------------------------------------
+
+
+def _pmlm(*args: str, env_dir: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PMLM_CACHE_DIR": str(env_dir)}
+    return subprocess.run([sys.executable, "-m", "pmlm_model.cli", *args], capture_output=True,
+                          text=True, env=env, timeout=300)
+
+
+def test_pmlm_build_interface_me_writes_model_exchange_fmus(tmp_path):
+    p = _pmlm("build", "Trajectory", "--interface", "me", "--dest", str(tmp_path / "me"),
+              env_dir=tmp_path / "cache")
+    assert p.returncode == 0, p.stderr
+    path = Path(p.stdout.strip())
+    assert path == tmp_path / "me" / "Trajectory.fmu"
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    assert md.fmiVersion == "2.0" and md.modelExchange is not None and md.coSimulation is None
+    # its own GUID: not the co-simulation FMU's
+    cs = build.build_fmus(["Trajectory"], dest=tmp_path / "cs")[0]
+    assert read_model_description(str(cs)).guid != md.guid
+
+
+@pytest.mark.parametrize("args,words", [
+    (["--interface", "me", "--no-execution-tool"], ["--no-execution-tool",
+                                                    "--fmi 2 --interface cs only"]),
+    (["--interface", "mx"], ["--interface", "'cs'", "'me'"]),
+    (["--fmi", "4"], ["--fmi", "'2'", "'3'"]),
+])
+def test_pmlm_build_refuses_a_variant_it_has_not(tmp_path, args, words):
+    p = _pmlm("build", *args, "--dest", str(tmp_path / "out"), env_dir=tmp_path / "cache")
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr
+    line = p.stderr.strip().splitlines()[-1]  # (argparse's usage lines before it)
+    for w in words:
+        assert w in line, (w, p.stderr)
+    assert not (tmp_path / "out").exists()
+
+
+def test_build_fmus_names_an_unknown_standard_or_interface(tmp_path):
+    with pytest.raises(ValueError, match=r"unknown FMI version '4.0'; known: 2.0, 3.0"):
+        build.build_fmus(dest=tmp_path, fmi="4.0")
+    with pytest.raises(ValueError, match=r"unknown FMI interface 'sc'; known: cs, me"):
+        build.ensure_fmus(tmp_path, interface="sc")
+
+
+def test_each_variant_has_its_own_cache_folder_and_guids(tmp_path, monkeypatch):
+    monkeypatch.setenv("PMLM_CACHE_DIR", str(tmp_path))
+    cs, me = build.default_dest(), build.default_dest("2.0", "me")
+    assert me == cs / "fmi2" / "me"
+    digest = build.source_stamp()
+    guids = {build.fmu_guid(digest, "PMLMPlant", "2.0", i) for i in build.INTERFACE_TYPES}
+    assert len(guids) == 2
+    first = build.ensure_fmus(interface="me")
+    assert first["PMLMPlant"].parent == me
+    stamp = {n: p.stat().st_mtime_ns for n, p in first.items()}
+    assert {n: p.stat().st_mtime_ns for n, p in build.ensure_fmus(interface="me").items()} \
+        == stamp  # up to date: nothing rebuilt
+    assert not (cs / "PMLMPlant.fmu").exists()  # the co-simulation FMUs are not touched
+
+
+@pytest.mark.parametrize("interface", build.INTERFACE_TYPES)
+def test_slave_module_is_the_model_over_the_adapter(interface):
+    """Two lines and the class pythonfmu's binary looks for (``class X(Fmi2Slave):``)."""
+    text = build.slave_module_text("PMLMPlant", "2.0", interface, "0123456789ab")
+    assert re.search(r"^class (\w+)\(\s*Fmi2Slave\s*\)\s*:", text, re.M).group(1) == "PMLMPlant"
+    assert f'Fmi2Slave = slave_base(Plant, "{interface}")' in text
+    assert "from _pmlm_fmu_plant_0123456789ab import Plant" in text
