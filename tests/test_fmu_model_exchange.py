@@ -14,6 +14,8 @@ from __future__ import annotations
 import ctypes
 import importlib
 import math
+import shutil
+import subprocess
 import sys
 import zipfile
 from pathlib import Path
@@ -280,3 +282,42 @@ def test_disturbance_events_under_fmpy(running):
     want = [pulse.force(t) for t in res["time"]]
     assert np.max(np.abs(np.array(want) - res["F_ext"])) == 0.0
     assert 3.0 in res["F_ext"]
+
+
+def test_plain_c_host_runs_each_fmi2_me_fmu_with_no_environment(running, tmp_path):
+    """A non-Python host (tests/data/me_host.c: dlopen, fmi2Instantiate(fmi2ModelExchange),
+    initialise, event update, states and derivatives) under ``env -i``: the FMU finds its
+    Python by itself; the numbers are the core's."""
+    fmi, fmus = running
+    if fmi != "2.0":
+        pytest.skip("an FMI 2.0 host")
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler (cc) available")
+    import fmpy
+
+    exe = tmp_path / "me_host"
+    subprocess.run([cc, "-std=c99", "-Wall", "-Werror",
+                    f"-I{Path(fmpy.__file__).parent / 'c-code'}",
+                    str(Path(__file__).parent / "data" / "me_host.c"), "-ldl", "-o", str(exe)],
+                   check=True, timeout=120)
+    sets = {"PMLMPlant": {"y0": 0.002, "v": 50.0}, "Trajectory": {"t0": 0.25},
+            "RobustBoundedController": {}, "Disturbance": {}}
+    for name, path in fmus.items():
+        d = tmp_path / name
+        with zipfile.ZipFile(path) as zf:
+            zf.extractall(d)
+        md = read_model_description(str(path))
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        p = subprocess.run([str(exe), str(d), name, md.guid, str(md.numberOfContinuousStates),
+                            *(f"{vr[k]}={x!r}" for k, x in sets[name].items())],
+                           capture_output=True, text=True, timeout=120, env={})
+        assert p.returncode == 0, (name, p.returncode, p.stderr[-2000:])
+        out = p.stdout.split()
+        if name == "PMLMPlant":
+            a = core.acceleration(core.PlantParams(), 0.0, 0.002, 0.0, 50.0, 0.0)
+            assert out[:1] == ["2"] and [float(x) for x in out[1:5]] == [0.002, 0.0, 0.0, a]
+        else:
+            assert out[0] == "0"
+        if name == "Trajectory":
+            assert out[1] == "0.25"  # the step at t0: a time event
