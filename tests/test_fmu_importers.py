@@ -107,22 +107,37 @@ def fmusim() -> str:
     return exe
 
 
+@pytest.fixture(scope="module")
+def me_fmus(tmp_path_factory) -> dict[str, Path]:
+    """The four FMI 2.0 Model Exchange FMUs."""
+    from pmlm_model.fmus.builder import build_fmus
+
+    dest = tmp_path_factory.mktemp("me2")
+    return {p.stem: p for p in build_fmus(dest=dest, interface="me")}
+
+
 @pytest.mark.skipif(sys.platform != "linux", reason="the linux64 binary only")
+@pytest.mark.parametrize("interface", ["cs", "me"])
 @pytest.mark.parametrize("name", list(FMUSIM_START))
-def test_fmusim_runs_each_fmu_with_no_environment_like_fmpy(fmus, tmp_path, name):
-    """fmusim, started with an empty environment (no LD_PRELOAD, no PATH, no Python
-    variable), from a folder with a space and a non-ASCII character: every output equals
-    fmpy's (|d| <= 1e-12 times the output's scale; fmusim prints 16 digits)."""
+def test_fmusim_runs_each_fmu_with_no_environment_like_fmpy(request, tmp_path, name,
+                                                            interface):
+    """fmusim (``--interface-type cs`` / ``me``), started with an empty environment (no
+    LD_PRELOAD, no PATH, no Python variable), from a folder with a space and a non-ASCII
+    character: every output equals fmpy's (co-simulation and the algebraic Model Exchange
+    FMUs: |d| <= 1e-12 times the output's scale, fmusim prints 16 digits; the Model
+    Exchange plant, two CVode runs: 1e-6)."""
     import numpy as np
     from fmpy import simulate_fmu
 
     exe = fmusim()
+    fmus = request.getfixturevalue("fmus" if interface == "cs" else "me_fmus")
     odd = tmp_path / "x y" / "jürgen"
     odd.mkdir(parents=True)
     fmu = odd / f"{name}.fmu"
     shutil.copyfile(fmus[name], fmu)
     start = FMUSIM_START[name]
-    args = [exe, "--interface-type", "cs", "--stop-time", "0.04", "--output-interval", "0.001"]
+    args = [exe, "--interface-type", interface, "--stop-time", "0.04", "--output-interval",
+            "0.001", *(["--solver", "cvode"] if interface == "me" else [])]
     for k, v in start.items():
         args += ["--start-value", k, str(v)]
     out = odd / "result ü.csv"
@@ -131,16 +146,18 @@ def test_fmusim_runs_each_fmu_with_no_environment_like_fmpy(fmus, tmp_path, name
     assert p.returncode == 0, (p.returncode, p.stdout[-1000:], p.stderr[-2000:])
     got = np.genfromtxt(out, delimiter=",", names=True, deletechars="")
     ref = simulate_fmu(str(fmus[name]), stop_time=0.04, step_size=0.001,
-                       output_interval=0.001, start_values=start)
+                       output_interval=0.001, start_values=start,
+                       **({"relative_tolerance": 1e-10} if interface == "me" else {}))
     assert len(got) == len(ref) == 41
     names = [n for n in ref.dtype.names if n != "time"]
     assert names and set(names) <= set(got.dtype.names)
     assert np.allclose(got["time"], ref["time"], rtol=0, atol=1e-12)
     nonzero = False
+    rel = 1e-6 if (interface, name) == ("me", "PMLMPlant") else 1e-12
     for n in names:
         scale = max(1.0, float(np.abs(ref[n]).max()))
         d = float(np.abs(got[n] - ref[n]).max())
-        assert d <= 1e-12 * scale, (name, n, d)
+        assert d <= rel * scale, (name, n, d)
         nonzero |= bool(np.abs(ref[n]).max() > 0)
     assert nonzero
 
