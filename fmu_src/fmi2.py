@@ -68,7 +68,7 @@ from __future__ import annotations
 import json
 import math
 
-from model import ShorterStep, SlaveFailure
+from model import ShorterStep, SlaveFailure, checked_value, fixed_parameter
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.fmi2slave import Fmi2Slave as _PythonFmuSlave
@@ -83,7 +83,6 @@ BUILD_STAMP = "unbundled"
 STATE_FORMAT = 1
 
 _TYPES = {REAL: Real, INTEGER: Integer, BOOLEAN: Boolean, STRING: String}
-_CONVERT = {REAL: float, INTEGER: int, BOOLEAN: bool, STRING: str}
 _PLACEHOLDER = {REAL: 0.0, INTEGER: 0, BOOLEAN: False, STRING: ""}
 _STATE_KEYS = ("model", "build", "format", "t", "mode", "values", "bad", "init_error", "extra")
 #: The fields of a state tuple made by ``Fmi2Slave._get_fmu_state``, after the slave's class.
@@ -106,21 +105,6 @@ class FmiError(Exception):
 
     def __repr__(self) -> str:
         return f"{self.args[0]} (the reason is the error message logged before this one)"
-
-
-def _finite_real(name: str, value: float) -> float:
-    value = float(value)
-    if not math.isfinite(value):
-        raise SlaveFailure(f"{name} = {value!r} is not a finite number")
-    return value
-
-
-def _check_bounds(var: Var, value) -> None:
-    """The table's min/max (declared in modelDescription.xml) hold for a set value."""
-    if var.min is not None and value < var.min:
-        raise core.ParameterError(var.name, value, f"a value >= {var.min!r} (its min)")
-    if var.max is not None and value > var.max:
-        raise core.ParameterError(var.name, value, f"a value <= {var.max!r} (its max)")
 
 
 def _state_dict(state: tuple) -> dict:
@@ -266,25 +250,15 @@ class Fmi2Slave(_PythonFmuSlave):
 
 
     def _value_setter(self, var: Var):
-        convert = _CONVERT[var.type]
         is_input = var.causality == INPUT
-        kind = "input" if is_input else "parameter"
-        bounded = var.min is not None or var.max is not None
 
         def setter(value):
             if not is_input and self._mode in (STEP, TERMINATED):
-                self._refuse(
-                    f"parameter {var.name} is fixed: it cannot be set after "
-                    f"exitInitializationMode (value {value!r} refused, {var.name} stays "
-                    f"{self._val[var.name]!r})"
-                )
+                self._refuse(fixed_parameter(var.name, value, self._val[var.name]))
                 return
             try:
-                value = _finite_real(f"{kind} {var.name}", value) if var.type == REAL else (
-                    convert(value))
-                if bounded:
-                    _check_bounds(var, value)
-            except (SlaveFailure, TypeError, ValueError) as exc:
+                value = checked_value(var, value)
+            except (core.PMLMError, TypeError, ValueError) as exc:
                 self._bad[var.name] = self._error(exc)
                 return
             self._bad.pop(var.name, None)

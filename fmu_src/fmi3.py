@@ -39,7 +39,7 @@ from __future__ import annotations
 import json
 import math
 
-from model import SlaveFailure
+from model import SlaveFailure, checked_value, fixed_parameter
 from pythonfmu3.cosimulation import CoSimulation
 from pythonfmu3.enums import Fmi3Causality, Fmi3Status, Fmi3Variability
 from pythonfmu3.fmi3slave import Fmi3SlaveBase as _PythonFmu3Base
@@ -57,7 +57,6 @@ STATE_FORMAT = 1
 #: Relative tolerance on currentCommunicationPoint against the FMU's time.
 TIME_TOLERANCE = 1e-9
 
-_CONVERT = {REAL: float, INTEGER: int, BOOLEAN: bool, STRING: str}
 _PLACEHOLDER = {REAL: 0.0, INTEGER: 0, BOOLEAN: False, STRING: ""}
 #: FMI 3.0 getter/setter family of each table type ("int64" serves Enumerations).
 _FAMILY = {REAL: "float64", INTEGER: "int32", BOOLEAN: "boolean", STRING: "string"}
@@ -71,18 +70,6 @@ class FmiError(Exception):
 def family(var: Var) -> str:
     """The FMI 3.0 type family of a table variable (float64, int32, int64, boolean, string)."""
     return "int64" if var.enumeration is not None else _FAMILY[var.type]
-
-
-def _check(var: Var, value):
-    """The value converted and checked (finite, within min/max); raise ValueError."""
-    value = _CONVERT[var.type](value)
-    if var.type == REAL and not math.isfinite(value):
-        raise ValueError(f"{var.name} = {value!r} is not a finite number")
-    if var.min is not None and value < var.min:
-        raise ValueError(f"{var.name} = {value!r} is below its min {var.min!r}")
-    if var.max is not None and value > var.max:
-        raise ValueError(f"{var.name} = {value!r} is above its max {var.max!r}")
-    return value
 
 
 class Fmi3SlaveBase(_PythonFmu3Base):
@@ -229,14 +216,12 @@ class Fmi3SlaveBase(_PythonFmu3Base):
                 self._error(f"output {var.name} cannot be set (value {value!r} refused)")
                 continue
             if var.causality != INPUT and self._initialized:
-                self._error(f"parameter {var.name} is fixed: it cannot be set after "
-                            f"exitInitializationMode (value {value!r} refused)")
+                self._error(fixed_parameter(var.name, value, self._val[var.name]))
                 continue
             try:
-                value = _check(var, value)
-            except (TypeError, ValueError) as exc:
-                self._bad[var.name] = self._error(f"{var.causality} {exc} (refused, "
-                                                  f"{var.name} stays {self._val[var.name]!r})")
+                value = checked_value(var, value)
+            except (core.PMLMError, TypeError, ValueError) as exc:
+                self._bad[var.name] = self._error(exc)
                 continue
             self._bad.pop(var.name, None)
             self._val[var.name] = value

@@ -26,6 +26,7 @@ import math
 from typing import NamedTuple
 
 from pmlm_model import core
+from pmlm_model.interfaces.var import BOOLEAN, INPUT, INTEGER, REAL, STRING, Var
 
 
 class SlaveFailure(core.PMLMError):
@@ -47,6 +48,34 @@ class DiscreteStates(NamedTuple):
     valuesOfContinuousStatesChanged: bool = False
     nextEventTimeDefined: bool = False
     nextEventTime: float = 0.0
+
+
+_CONVERT = {REAL: float, INTEGER: int, BOOLEAN: bool, STRING: str}
+
+
+def checked_value(var: Var, value):
+    """``value`` for input or parameter ``var``, converted to its type and checked: finite
+    (Real) and within the table's min/max (declared in modelDescription.xml). Raise
+    SlaveFailure, core.ParameterError, TypeError or ValueError, with the same message in
+    every variant."""
+    if var.type == REAL:
+        value = float(value)
+        if not math.isfinite(value):
+            kind = "input" if var.causality == INPUT else "parameter"
+            raise SlaveFailure(f"{kind} {var.name} = {value!r} is not a finite number")
+    else:
+        value = _CONVERT[var.type](value)
+    if var.min is not None and value < var.min:
+        raise core.ParameterError(var.name, value, f"a value >= {var.min!r} (its min)")
+    if var.max is not None and value > var.max:
+        raise core.ParameterError(var.name, value, f"a value <= {var.max!r} (its max)")
+    return value
+
+
+def fixed_parameter(name: str, value, current) -> str:
+    """Why a parameter set after initialisation is refused."""
+    return (f"parameter {name} is fixed: it cannot be set after exitInitializationMode "
+            f"(value {value!r} refused, {name} stays {current!r})")
 
 
 def next_breakpoint(points, t: float) -> float | None:

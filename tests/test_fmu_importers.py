@@ -185,3 +185,42 @@ def test_build_without_execution_tool_flag(fmus, tmp_path):
     got = simulate_fmu(str(fmu), stop_time=0.05, step_size=1e-3)
     ref = simulate_fmu(str(fmus["Trajectory"]), stop_time=0.05, step_size=1e-3)
     assert got.tolist() == ref.tolist()
+
+
+_MANY_INSTANCES = """
+import os, sys
+from pathlib import Path
+sys.path.insert(0, sys.argv[1])
+import soak
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+stock = soak.with_wrapper(Path(sys.argv[2]), soak.wrapper_binary("pythonfmu"), Path(sys.argv[3]))
+d = extract(str(stock))
+md = read_model_description(d)
+module = (Path(d) / "resources" / "slavemodule.txt").read_text().strip()
+for _ in range(60):
+    f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="Trajectory", instanceName="t")
+    f.instantiate()
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    f.exitInitializationMode()
+    f.doStep(0.0, 1e-3)
+    f.freeInstance()
+print("Trajectory" in vars(sys.modules[module]), flush=True)
+os._exit(0)  # pythonfmu 0.7.0's binary may abort the process in its exit handlers
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="pythonfmu's linux64 binary")
+def test_pythonfmus_own_binary_keeps_the_slave_module_alive(fmus, tmp_path):
+    """pythonfmu 0.7.0's binary (the one of win64 FMUs) releases the slave module's
+    namespace once per instance it creates: 60 instances in one process, and the module
+    still holds the slave class (without the builder's pins its namespace was freed at
+    the first instance, and the process crashed later)."""
+    p = subprocess.run([sys.executable, "-c", _MANY_INSTANCES,
+                        str(Path(__file__).resolve().parent.parent / "benchmarks"),
+                        str(fmus["Trajectory"]), str(tmp_path)],
+                       capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert p.stdout.split() == ["True"]

@@ -378,7 +378,15 @@ def slave_module_text(name: str, fmi: str, interface: str, stamp: str) -> str:
             f"\nfrom {adapter} import slave_base\n"
             f"from {_fmu_module(Path(model_file).stem, stamp)} import {model_class}\n"
             f'\n{std.base} = slave_base({model_class}, "{interface}")\n'
-            f"\n\nclass {name}({std.base}):\n    pass\n")
+            f"\n\nclass {name}({std.base}):\n    pass\n" + (_PINS if fmi == "2.0" else ""))
+
+
+#: pythonfmu 0.7.0's own binary (win64) releases the slave module's namespace once per
+#: instance it creates, a reference it does not own (a module whose functions refer to
+#: their globals survives as many instances as it has functions): the slave module
+#: holds references enough for a process's life.
+_PINS = ("\n\n#: pythonfmu 0.7.0's binary releases this namespace once per instance it "
+         "creates\n_PINS = [globals()] * 100_000\n")
 
 
 def _resources(stamp: str, name: str, fmi: str = "2.0",
