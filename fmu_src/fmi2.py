@@ -68,7 +68,13 @@ from __future__ import annotations
 import json
 import math
 
-from model import ShorterStep, SlaveFailure, checked_value, fixed_parameter
+from model import (
+    ShorterStep,
+    SlaveFailure,
+    checked_value,
+    fixed_parameter,
+    state_values_problem,
+)
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.fmi2slave import Fmi2Slave as _PythonFmuSlave
@@ -693,7 +699,7 @@ class Fmi2Slave(_PythonFmuSlave):
             return "its variables are not this FMU's"
         if state["mode"] not in (INSTANTIATED, INITIALIZATION, STEP, TERMINATED):
             return f"its mode {state['mode']!r} is unknown"
-        return None
+        return state_values_problem(self.VARIABLES, state["t"], values)
 
     def _other_build(self, state: dict) -> str | None:
         """Why a state (by its model, build and format) is not this FMU's (None: it is)."""

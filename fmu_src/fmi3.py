@@ -39,7 +39,7 @@ from __future__ import annotations
 import json
 import math
 
-from model import SlaveFailure, checked_value, fixed_parameter
+from model import SlaveFailure, checked_value, fixed_parameter, state_values_problem
 from pythonfmu3.cosimulation import CoSimulation
 from pythonfmu3.enums import Fmi3Causality, Fmi3Status, Fmi3Variability
 from pythonfmu3.fmi3slave import Fmi3SlaveBase as _PythonFmu3Base
@@ -337,13 +337,23 @@ class Fmi3SlaveBase(_PythonFmu3Base):
             self._error(f"fmi3SetFMUState refused, the state is unchanged: it is a state of "
                         f"{what}, this is {self.modelName!r} build {BUILD_STAMP!r}")
             return
-        self.time = float(state["t"])
-        self._val = dict(state["values"])
-        self._bad = dict(state["bad"])
-        self._initialized = bool(state["initialized"])
+        problem = state_values_problem(self.VARIABLES, state.get("t"), state["values"])
+        if problem is not None:
+            self._error(f"fmi3SetFMUState refused, the state is unchanged: {problem}")
+            return
+        saved = (self.time, self._val, self._bad, self._initialized, self._extra_state())
         self._po = None
         self._vals = None
-        self._restore(state.get("extra") or {})
+        try:
+            self.time = float(state["t"])
+            self._val = dict(state["values"])
+            self._bad = dict(state["bad"])
+            self._initialized = bool(state["initialized"])
+            self._restore(state.get("extra") or {})
+        except Exception as exc:  # noqa: BLE001 - never let pythonfmu3 see an exception
+            self.time, self._val, self._bad, self._initialized, extra = saved
+            self._restore(extra)
+            self._error(f"fmi3SetFMUState refused, the state is unchanged: {exc}")
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:

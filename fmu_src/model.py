@@ -72,6 +72,21 @@ def checked_value(var: Var, value):
     return value
 
 
+def state_values_problem(variables, t, values: dict) -> str | None:
+    """Why the time and the input and parameter ``values`` of an FMU state to restore are
+    refused (None: they pass the setters' checks, ``checked_value``, as every value an
+    instance holds does)."""
+    if not (isinstance(t, (int, float)) and math.isfinite(t)):
+        return f"its time {t!r} is not a finite number"
+    for var in variables:
+        if var.name in values:
+            try:
+                checked_value(var, values[var.name])
+            except (core.PMLMError, TypeError, ValueError) as exc:
+                return f"its {exc}"
+    return None
+
+
 def fixed_parameter(name: str, value, current) -> str:
     """Why a parameter set after initialisation is refused."""
     return (f"parameter {name} is fixed: it cannot be set after exitInitializationMode "

@@ -152,6 +152,9 @@ class Plant(Model):
 
     def _restore(self, extra):
         if self._initialized:
-            self._x = [float(extra["y"]), float(extra["y_dot"])]
+            x = [float(extra["y"]), float(extra["y_dot"])]
+            if not all(map(_isfinite, x)):
+                raise ValueError(f"its state (y, y_dot) = {x!r} is not finite")
+            self._x = x
             h_next = extra.get("h_next")
             self._h_next = None if h_next is None else float(h_next)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ctypes
 import importlib
+import json
 import math
 import shutil
 import subprocess
@@ -321,3 +322,29 @@ def test_plain_c_host_runs_each_fmi2_me_fmu_with_no_environment(running, tmp_pat
             assert out[0] == "0"
         if name == "Trajectory":
             assert out[1] == "0.25"  # the step at t0: a time event
+
+
+@pytest.mark.parametrize("field,value,words", [
+    ("values", ("h_int", math.nan), "parameter h_int = nan is not a finite number"),
+    ("values", ("kind", 7), None),
+    ("t", (None, math.inf), "its time inf is not a finite number"),
+    ("extra", ("y", math.nan), "is not finite"),
+])
+def test_a_deserialized_state_with_a_refused_value_is_refused(slave, field, value, words):
+    """A serialized FMU state edited to hold what a setter refuses (a NaN parameter, an
+    out-of-range Enumeration value, a non-finite time or state): refused with a message,
+    the instance unchanged. The same check as the setters' (model.checked_value)."""
+    name = "Trajectory" if value[0] == "kind" else "PMLMPlant"
+    s = slave(name).init()
+    if name == "PMLMPlant":
+        s.s.set_continuous_states([0.01, 0.2])
+    blob = json.loads(s.cls._fmu_state_to_bytes(s.s._get_fmu_state()))
+    if field == "t":
+        blob["t"] = value[1]
+    else:
+        blob[field][value[0]] = value[1]
+    before = s.cls._fmu_state_to_bytes(s.s._get_fmu_state())
+    s.s._set_fmu_state(s.cls._fmu_state_from_bytes(json.dumps(blob).encode()))
+    assert s.cls._fmu_state_to_bytes(s.s._get_fmu_state()) == before
+    expected = words or "parameter kind = 7 is invalid: expected a value <= 2 (its max)"
+    assert any("refused" in e and expected in e for e in s.errors()), s.errors()
