@@ -71,7 +71,6 @@ import math
 from model import (
     ShorterStep,
     SlaveFailure,
-    checked_value,
     fixed_parameter,
     state_values_problem,
 )
@@ -262,16 +261,7 @@ class Fmi2Slave(_PythonFmuSlave):
             if not is_input and self._mode in (STEP, TERMINATED):
                 self._refuse(fixed_parameter(var.name, value, self._val[var.name]))
                 return
-            try:
-                value = checked_value(var, value)
-            except (core.PMLMError, TypeError, ValueError) as exc:
-                self._bad[var.name] = self._error(exc)
-                return
-            self._bad.pop(var.name, None)
-            self._val[var.name] = value
-            self._vals = None  # a new point
-            if not is_input:
-                self._invalidate()
+            self._set_value(var, value)
 
         return setter
 
@@ -562,13 +552,6 @@ class Fmi2Slave(_PythonFmuSlave):
     def _invalidate(self) -> None:
         """A parameter changed: drop the parameter object (rebuilt on next use)."""
         self._po = None
-
-    def _params(self):
-        """The core's parameter object, built and validated once (raise core.PMLMError)."""
-        po = self._po
-        if po is None:
-            po = self._po = self._parameters()
-        return po
 
     # -- FMI callbacks -----------------------------------------------------------
 

@@ -39,7 +39,7 @@ from __future__ import annotations
 import json
 import math
 
-from model import SlaveFailure, checked_value, fixed_parameter, state_values_problem
+from model import SlaveFailure, fixed_parameter, state_values_problem
 from pythonfmu3.cosimulation import CoSimulation
 from pythonfmu3.enums import Fmi3Causality, Fmi3Status, Fmi3Variability
 from pythonfmu3.fmi3slave import Fmi3SlaveBase as _PythonFmu3Base
@@ -148,12 +148,6 @@ class Fmi3SlaveBase(_PythonFmu3Base):
     def _t(self, t: float) -> None:
         self.time = t
 
-    def _params(self):
-        po = self._po
-        if po is None:
-            po = self._po = self._parameters()
-        return po
-
     def _checked_outputs(self) -> tuple:
         """Every output at the current point, computed once per point (raise
         core.PMLMError, SlaveFailure for a non-finite value)."""
@@ -218,16 +212,7 @@ class Fmi3SlaveBase(_PythonFmu3Base):
             if var.causality != INPUT and self._initialized:
                 self._error(fixed_parameter(var.name, value, self._val[var.name]))
                 continue
-            try:
-                value = checked_value(var, value)
-            except (core.PMLMError, TypeError, ValueError) as exc:
-                self._bad[var.name] = self._error(exc)
-                continue
-            self._bad.pop(var.name, None)
-            self._val[var.name] = value
-            self._vals = None
-            if var.causality != INPUT:
-                self._po = None
+            self._set_value(var, value)
 
     def get_float64(self, vrs):
         return self._get("float64", vrs)

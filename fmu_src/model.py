@@ -128,6 +128,29 @@ class Model:
             raise TypeError(f"class {self.modelName} implements {iface.MODEL_NAME}")
         return iface
 
+    def _params(self):
+        """The core's parameter object of ``_parameters``, built and validated once per
+        parameter set (raise core.PMLMError)."""
+        po = self._po
+        if po is None:
+            po = self._po = self._parameters()
+        return po
+
+    def _set_value(self, var: Var, value) -> None:
+        """Set input or parameter ``var`` (the adapters' setters, once it may be set): a
+        value ``checked_value`` refuses is logged and kept in ``_bad`` (the previous value
+        stays; initialisation and steps are refused while it is there)."""
+        try:
+            value = checked_value(var, value)
+        except (core.PMLMError, TypeError, ValueError) as exc:
+            self._bad[var.name] = self._error(exc)
+            return
+        self._bad.pop(var.name, None)
+        self._val[var.name] = value
+        self._vals = None  # a new point
+        if var.causality != INPUT:
+            self._po = None  # the parameter object is built anew
+
     # -- hooks -------------------------------------------------------------------------
 
     def _parameters(self):
