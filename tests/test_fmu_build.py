@@ -257,6 +257,12 @@ def test_pmlm_build_interface_me_writes_model_exchange_fmus(tmp_path):
     assert validate_fmu(str(path)) == []
     md = read_model_description(str(path))
     assert md.fmiVersion == "2.0" and md.modelExchange is not None and md.coSimulation is None
+    # the native linux64 binary only: pythonfmu's win64 DLL is co-simulation only
+    with zipfile.ZipFile(path) as zf:
+        binaries = [n for n in zf.namelist() if n.startswith("binaries/")]
+        deps = zf.read("documentation/externalDependencies.txt").decode()
+    assert binaries == ["binaries/linux64/Trajectory.so"]
+    assert "No win64 binary" in deps and "Loading it on Windows" not in deps
     # its own GUID: not the co-simulation FMU's
     cs = build.build_fmus(["Trajectory"], dest=tmp_path / "cs")[0]
     assert read_model_description(str(cs)).guid != md.guid

@@ -250,6 +250,19 @@ def _binaries(fmi: str = "2.0") -> list[tuple[Path, str, str]]:
     return out
 
 
+def _fmu_binaries(fmi: str, interface: str) -> list[tuple[Path, str, str]]:
+    """The binaries an FMU of one variant carries: ``_binaries``, but for FMI 2.0 Model
+    Exchange only pmlm_model.fmus.native's (pythonfmu's own binaries are co-simulation
+    only)."""
+    found = _binaries(fmi)
+    if (fmi, interface) != ("2.0", "me"):
+        return found
+    from .native import wrapper_binaries
+
+    ours = {plat for _, plat, _ in wrapper_binaries(_runtime_version(fmi))}
+    return [b for b in found if b[1] in ours]
+
+
 def _fmu_src_files(fmi: str) -> list[str]:
     """The fmu_src/ files an FMU of the standard carries (model.py, the models, the
     adapter)."""
@@ -732,10 +745,11 @@ def _build_one(name: str, digest: str, dest: Path, needs_execution_tool: bool = 
         from .docs import documentation
 
         kind = "co-simulation" if interface == "cs" else "Model Exchange"
-        files.update(documentation(name, guid, needs_execution_tool, f"FMI 2.0 {kind}"))
+        files.update(documentation(name, guid, needs_execution_tool, f"FMI 2.0 {kind}",
+                                   win64=interface == "cs"))
     else:
         files["modelDescription.xml"] = model_description3(interface, name, guid, info)
-    for f, plat, suffix in _binaries(fmi):
+    for f, plat, suffix in _fmu_binaries(fmi, interface):
         files[f"binaries/{plat}/{name}{suffix}"] = f.read_bytes()
     data = _zip_bytes(files)
 

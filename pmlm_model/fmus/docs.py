@@ -33,8 +33,11 @@ TESTED_PYTHONS = ("3.10", "3.11", "3.12", "3.13")
 WIN64_DLLS = ("python3.dll", "MSVCP140.dll", "VCRUNTIME140.dll", "VCRUNTIME140_1.dll")
 
 
-def external_dependencies(name: str, needs_execution_tool: bool = True) -> str:
-    """documentation/externalDependencies.txt of FMU ``name``."""
+def external_dependencies(name: str, needs_execution_tool: bool = True,
+                          win64: bool = True) -> str:
+    """documentation/externalDependencies.txt of FMU ``name`` (``win64``: it carries
+    pythonfmu's win64 DLL; the Model Exchange FMUs do not, that DLL is co-simulation
+    only)."""
     from pythonfmu import __version__ as pythonfmu_version
 
     tested = ", ".join(TESTED_PYTHONS[:-1]) + f" and {TESTED_PYTHONS[-1]}"
@@ -44,13 +47,31 @@ def external_dependencies(name: str, needs_execution_tool: bool = True) -> str:
 This copy was built with needsExecutionTool="false" (pmlm build --no-execution-tool)
 for importers that refuse the flag. It still needs a Python interpreter, as below.
 """
+    win64_needs = f"""
+- win64 (binaries/win64/{name}.dll): pythonfmu {pythonfmu_version}'s prebuilt DLL, not run on
+  Windows here. It imports {", ".join(WIN64_DLLS)} and the
+  Universal CRT (api-ms-win-crt-*.dll, part of Windows 10 and later). CPython's
+  installer puts python3.dll, python3X.dll and VCRUNTIME140(_1).dll in its folder;
+  MSVCP140.dll comes with the Microsoft Visual C++ 2015-2022 Redistributable (x64).""" \
+        if win64 else "\n- No win64 binary: pythonfmu's DLL serves co-simulation only."
+    win64_loading = """
+
+Loading it on Windows
+---------------------
+Python hosts: nothing to do. Other hosts: the DLL imports python3.dll (which
+forwards to python3X.dll): put the folder of a CPython 3 installation, which holds
+python3.dll and python3X.dll, on PATH before starting the host; if the embedded
+interpreter cannot find its standard library, set PYTHONHOME to that folder.""" \
+        if win64 else ""
+    found = ("find one when the FMU is\ninstantiated (linux64) or take the one of the host "
+             "process (win64)." if win64 else
+             "find one when the FMU is\ninstantiated (linux64).")
     return f"""\
 {title}
 {"=" * len(title)}
 {note}
 This FMU runs Python code (a pythonfmu {pythonfmu_version} Fmi2Slave, in resources/).
-Its binaries contain no Python interpreter: they find one when the FMU is
-instantiated (linux64) or take the one of the host process (win64).
+Its binaries contain no Python interpreter: they {found}
 
 What it needs
 -------------
@@ -63,12 +84,7 @@ What it needs
   Tested on Linux x86_64 with CPython {tested} (bit-identical results); fmpy,
   libcosim, fmusim and a C host on 3.11.
 - linux64 (binaries/linux64/{name}.so): glibc 2.17 or newer (RHEL/CentOS 7, Ubuntu
-  14.04 and later); needs only libc.so.6 and libdl.so.2, no C++ runtime.
-- win64 (binaries/win64/{name}.dll): pythonfmu {pythonfmu_version}'s prebuilt DLL, not run on
-  Windows here. It imports {", ".join(WIN64_DLLS)} and the
-  Universal CRT (api-ms-win-crt-*.dll, part of Windows 10 and later). CPython's
-  installer puts python3.dll, python3X.dll and VCRUNTIME140(_1).dll in its folder;
-  MSVCP140.dll comes with the Microsoft Visual C++ 2015-2022 Redistributable (x64).
+  14.04 and later); needs only libc.so.6 and libdl.so.2, no C++ runtime.{win64_needs}
 
 Loading it on Linux
 -------------------
@@ -86,14 +102,7 @@ The old way still works as a fallback: preloading a libpython,
 
     LD_PRELOAD=/path/to/libpython3.X.so.1.0 <host> ...
 
-makes it "an interpreter already in the process".
-
-Loading it on Windows
----------------------
-Python hosts: nothing to do. Other hosts: the DLL imports python3.dll (which
-forwards to python3X.dll): put the folder of a CPython 3 installation, which holds
-python3.dll and python3X.dll, on PATH before starting the host; if the embedded
-interpreter cannot find its standard library, set PYTHONHOME to that folder.
+makes it "an interpreter already in the process".{win64_loading}
 
 Messages
 --------
@@ -156,9 +165,10 @@ Default experiment: start {start:g} s, stop {stop:g} s, step {step:g} s.</p>
 
 
 def documentation(name: str, guid: str, needs_execution_tool: bool = True,
-                  kind: str = "FMI 2.0 co-simulation") -> dict[str, bytes]:
-    """The documentation/ members of FMU ``name`` (a ``kind`` FMU): archive name -> bytes."""
-    deps = external_dependencies(name, needs_execution_tool)
+                  kind: str = "FMI 2.0 co-simulation", win64: bool = True) -> dict[str, bytes]:
+    """The documentation/ members of FMU ``name`` (a ``kind`` FMU; ``win64``: with
+    pythonfmu's win64 DLL): archive name -> bytes."""
+    deps = external_dependencies(name, needs_execution_tool, win64)
     return {
         "documentation/externalDependencies.txt": deps.encode("utf-8"),
         "documentation/index.html": index_html(name, guid, kind).encode("utf-8"),
