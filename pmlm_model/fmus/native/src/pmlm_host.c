@@ -469,7 +469,9 @@ static int find_python(const char *resources, Buf *tried) {
                                  "python312.dll", "python311.dll", "python310.dll"};
     for (size_t i = 0; i < sizeof dlls / sizeof *dlls; ++i) {
         HMODULE h = GetModuleHandleA(dlls[i]);
-        if (h && bind_api(h, tried, dlls[i])) {
+        int v = h ? check_version(h, dlls[i], tried) : 0;
+        if (v < 0) return v;
+        if (v && bind_api(h, tried, dlls[i])) {
             snprintf(g_python_from, sizeof g_python_from, "the interpreter in this process");
             return 1;
         }
@@ -692,12 +694,14 @@ void host_log_error(const Host *h, int status, const char *msg) {
     h->log(h, status, category_of(status), msg);
 }
 
-int host_unsupported(const Host *h, const char *fn) {
+int host_refuse(const Host *h, int status, const char *fn) {
     char msg[300];
     snprintf(msg, sizeof msg, "FMI function not supported by this FMU: %s", fn);
-    host_log_error(h, H_ERROR, msg);
-    return H_ERROR;
+    host_log_error(h, status, msg);
+    return status;
 }
+
+int host_unsupported(const Host *h, const char *fn) { return host_refuse(h, H_ERROR, fn); }
 
 int host_require_kind(const Host *h, int kind, const char *fn) {
     if (h->kind == kind) return H_OK;
