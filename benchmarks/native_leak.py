@@ -48,13 +48,9 @@ def adapter_classes() -> int:
 
 
 def build(fmi: str, dest: Path) -> dict[str, Path]:
-    if fmi == "3":
-        from pmlm_model.fmus.builder3 import build_fmus3
-
-        return {p.stem: p for p in build_fmus3("cs", dest=dest)}
     from pmlm_model.fmus.builder import FMU_NAMES, build_fmus
 
-    return dict(zip(FMU_NAMES, build_fmus(dest=dest)))
+    return dict(zip(FMU_NAMES, build_fmus(dest=dest, fmi=f"{fmi}.0")))
 
 
 def cycles(where: Path, fmi: str, n: int) -> tuple[float, int]:

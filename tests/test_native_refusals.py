@@ -78,10 +78,10 @@ class Api:
 def apis(fmus, tmp_path_factory) -> dict[str, Api]:
     """The Trajectory FMU of each standard (co-simulation only, FMI 2.0 CS and FMI 3.0 CS)."""
     pytest.importorskip("pythonfmu3")
-    from pmlm_model.fmus.builder3 import build_fmus3
+    from pmlm_model.fmus.builder import build_fmus
 
     d = tmp_path_factory.mktemp("refusals")
-    fmu3 = {k: next(p for p in build_fmus3(k, dest=d / k) if p.stem.endswith("Trajectory"))
+    fmu3 = {k: build_fmus(["Trajectory"], dest=d / k, fmi="3.0", interface=k)[0]
             for k in ("cs", "me")}
     return {"2": Api("2", fmus["Trajectory"], d / "x2"), "3": Api("3", fmu3["cs"], d / "x3"),
             "3me": Api("3", fmu3["me"], d / "x3me")}
