@@ -313,3 +313,20 @@ def test_slave_module_is_the_model_over_the_adapter(interface):
     assert re.search(r"^class (\w+)\(\s*Fmi2Slave\s*\)\s*:", text, re.M).group(1) == "PMLMPlant"
     assert f'Fmi2Slave = slave_base(Plant, "{interface}")' in text
     assert "from _pmlm_fmu_plant_0123456789ab import Plant" in text
+
+
+def test_an_fmu_of_another_variant_is_never_rebuilt_over(tmp_path):
+    """``pmlm run --fmu-dir DIR`` (ensure_fmus, FMI 2.0 co-simulation) on a folder of
+    Model Exchange FMUs: exit 2 naming the file and what it is; the FMUs are untouched."""
+    me = build.build_fmus(dest=tmp_path / "me", interface="me")
+    before = {p: p.read_bytes() for p in me}
+    with pytest.raises(build.ForeignFmuError, match="is an FMI 2.0 ModelExchange FMU, not "
+                       "the FMI 2.0 CoSimulation one asked for"):
+        build.ensure_fmus(tmp_path / "me")
+    p = _pmlm("run", "quickstart", "--fmu-dir", str(tmp_path / "me"), "--no-plots", "--out",
+              str(tmp_path / "out"), env_dir=tmp_path / "cache")
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert "--fmu-dir" in p.stderr and "PMLMPlant.fmu is an FMI 2.0 ModelExchange FMU" in \
+        p.stderr, p.stderr
+    assert {q: q.read_bytes() for q in me} == before
+    assert build.ensure_fmus(tmp_path / "me", interface="me").keys() == set(build.FMU_NAMES)

@@ -852,6 +852,28 @@ def _problem(path: Path, guid: str, fmi: str) -> str | None:
     return None
 
 
+_VERSION_RE = re.compile(rb'\sfmiVersion="([^"]*)"')
+
+
+def _refuse_other_variant(path: Path, fmi: str, interface: str) -> None:
+    """ForeignFmuError if ``path`` is one of our FMUs of another FMI version or interface
+    (never rebuilt over: it is not stale, it is another FMU)."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            head = zf.read("modelDescription.xml")[:4000]
+    except (OSError, KeyError, EOFError, zipfile.BadZipFile, ValueError):
+        return
+    m = _VERSION_RE.search(head)
+    has = {i for i in INTERFACE_TYPES if f"<{_INTERFACE_ELEMENT[i]}".encode() in head}
+    version = m.group(1).decode(errors="replace") if m else None
+    if version != fmi or interface not in has:
+        kinds = " and ".join(_INTERFACE_ELEMENT[i] for i in sorted(has)) or "no interface"
+        raise ForeignFmuError(
+            f"{path} is an FMI {version} {kinds} FMU, not the FMI {fmi} "
+            f"{_INTERFACE_ELEMENT[interface]} one asked for; it is never rebuilt over: "
+            "choose another folder")
+
+
 def ensure_fmus(dest: str | Path | None = None, fmi: str = "2.0",
                 interface: str = "cs") -> dict[str, Path]:
     """All four FMUs of one variant in ``dest`` (default: the user cache), building
@@ -863,8 +885,8 @@ def ensure_fmus(dest: str | Path | None = None, fmi: str = "2.0",
     file that is stale (an FMU of this builder from other sources) is rebuilt with one
     line on stderr (pmlm_model.fmus.cache.problem); so is a corrupt one in the cache. In
     a folder given by the user, a file that is not an FMU this builder wrote (another
-    tool's FMU, a corrupt file, a symlink to an out-of-date FMU) is never replaced:
-    ForeignFmuError, before anything is built.
+    tool's FMU, a corrupt file, a symlink to an out-of-date FMU) or one of another FMI
+    version or interface is never replaced: ForeignFmuError, before anything is built.
     """
     from .cache import cache_dir
 
@@ -881,6 +903,7 @@ def ensure_fmus(dest: str | Path | None = None, fmi: str = "2.0",
         why = _problem(path, fmu_guid(digest, n, fmi, interface), fmi)
         if why is not None and user_folder:
             _refuse_foreign(path)
+            _refuse_other_variant(path, fmi, interface)
         if why is not None:
             if why != "missing":
                 print(f"pmlm: rebuilding {path}: {why}", file=sys.stderr)
