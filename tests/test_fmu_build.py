@@ -330,3 +330,13 @@ def test_an_fmu_of_another_variant_is_never_rebuilt_over(tmp_path):
         p.stderr, p.stderr
     assert {q: q.read_bytes() for q in me} == before
     assert build.ensure_fmus(tmp_path / "me", interface="me").keys() == set(build.FMU_NAMES)
+
+
+def test_fmi3_without_pythonfmu3_says_what_to_install(tmp_path, monkeypatch, capsys):
+    from pmlm_model.cli import main
+
+    monkeypatch.setitem(sys.modules, "pythonfmu3", None)  # as if it were not installed
+    assert main(["build", "--fmi", "3", "--dest", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err
+    assert "FMI 3.0 FMUs need pythonfmu3 (pip install 'pmlm-model[fmi3]')" in err, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
