@@ -137,7 +137,8 @@ def test_fmusim_runs_each_fmu_with_no_environment_like_fmpy(request, tmp_path, n
     shutil.copyfile(fmus[name], fmu)
     start = FMUSIM_START[name]
     args = [exe, "--interface-type", interface, "--stop-time", "0.04", "--output-interval",
-            "0.001", *(["--solver", "cvode"] if interface == "me" else [])]
+            "0.001", *(["--solver", "cvode", "--tolerance", "1e-10"] if interface == "me"
+                       else [])]
     for k, v in start.items():
         args += ["--start-value", k, str(v)]
     out = odd / "result ü.csv"
@@ -148,9 +149,10 @@ def test_fmusim_runs_each_fmu_with_no_environment_like_fmpy(request, tmp_path, n
     ref = simulate_fmu(str(fmus[name]), stop_time=0.04, step_size=0.001,
                        output_interval=0.001, start_values=start,
                        **({"relative_tolerance": 1e-10} if interface == "me" else {}))
-    assert len(got) == len(ref) == 41
     names = [n for n in ref.dtype.names if n != "time"]
     assert names and set(names) <= set(got.dtype.names)
+    # (Model Exchange: both record a time event's instant twice, before and after it)
+    assert len(got) == len(ref) and len(np.unique(ref["time"])) == 41
     assert np.allclose(got["time"], ref["time"], rtol=0, atol=1e-12)
     nonzero = False
     rel = 1e-6 if (interface, name) == ("me", "PMLMPlant") else 1e-12
