@@ -156,7 +156,7 @@ def one_worker(cluster) -> Cluster:
     with cluster.client() as client:  # the worker really cannot see the client's files
         seen = client.run(os.path.exists, str(cluster.tmp / "client"))
         assert list(seen.values()) == [False], seen
-        seen = client.run(os.path.exists, str(ROOT / "fmu_src" / "pmlm_plant.py"))
+        seen = client.run(os.path.exists, str(ROOT / "fmu_src" / "plant.py"))
         assert list(seen.values()) == [False], seen
     return cluster
 

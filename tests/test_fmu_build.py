@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import re
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -98,9 +102,9 @@ def test_core_is_bundled_under_private_names(fmus):
     with zipfile.ZipFile(fmus["PMLMPlant"]) as zf:
         names = zf.namelist()
         module = zf.read("resources/slavemodule.txt").decode()
-        slave = zf.read(f"resources/{module}.py").decode()
+        slave = zf.read(f"resources/_pmlm_fmu_plant_{stamp}.py").decode()
         iface = zf.read(f"resources/_pmlm_interfaces_{stamp}/plant.py").decode()
-    assert module == f"_pmlm_pmlmplant_{stamp}"
+    assert module == f"_pmlm_pmlmplant_cs_{stamp}"
     assert f"resources/_pmlm_core_{stamp}/plant.py" in names
     assert not any(n.startswith("resources/pmlm_model") for n in names)
     assert "import pmlm_model" not in slave and "from pmlm_model" not in slave
@@ -233,3 +237,106 @@ def test_docs_tables_match_the_interfaces():
         "docs/fmus.md is out of date: run `python build_fmus.py --docs`"
     )
 
+
+
+# -- the standard and the interface as data ----------------------------------------------
+
+
+def _pmlm(*args: str, env_dir: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PMLM_CACHE_DIR": str(env_dir)}
+    return subprocess.run([sys.executable, "-m", "pmlm_model.cli", *args], capture_output=True,
+                          text=True, env=env, timeout=300)
+
+
+def test_pmlm_build_interface_me_writes_model_exchange_fmus(tmp_path):
+    p = _pmlm("build", "Trajectory", "--interface", "me", "--dest", str(tmp_path / "me"),
+              env_dir=tmp_path / "cache")
+    assert p.returncode == 0, p.stderr
+    path = Path(p.stdout.strip())
+    assert path == tmp_path / "me" / "Trajectory.fmu"
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    assert md.fmiVersion == "2.0" and md.modelExchange is not None and md.coSimulation is None
+    # the native linux64 binary only: pythonfmu's win64 DLL is co-simulation only
+    with zipfile.ZipFile(path) as zf:
+        binaries = [n for n in zf.namelist() if n.startswith("binaries/")]
+        deps = zf.read("documentation/externalDependencies.txt").decode()
+    assert binaries == ["binaries/linux64/Trajectory.so"]
+    assert "No win64 binary" in deps and "Loading it on Windows" not in deps
+    # its own GUID: not the co-simulation FMU's
+    cs = build.build_fmus(["Trajectory"], dest=tmp_path / "cs")[0]
+    assert read_model_description(str(cs)).guid != md.guid
+
+
+@pytest.mark.parametrize("args,words", [
+    (["--interface", "me", "--no-execution-tool"], ["--no-execution-tool",
+                                                    "--fmi 2 --interface cs only"]),
+    (["--interface", "mx"], ["--interface", "'cs'", "'me'"]),
+    (["--fmi", "4"], ["--fmi", "'2'", "'3'"]),
+])
+def test_pmlm_build_refuses_a_variant_it_has_not(tmp_path, args, words):
+    p = _pmlm("build", *args, "--dest", str(tmp_path / "out"), env_dir=tmp_path / "cache")
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr
+    line = p.stderr.strip().splitlines()[-1]  # (argparse's usage lines before it)
+    for w in words:
+        assert w in line, (w, p.stderr)
+    assert not (tmp_path / "out").exists()
+
+
+def test_build_fmus_names_an_unknown_standard_or_interface(tmp_path):
+    with pytest.raises(ValueError, match=r"unknown FMI version '4.0'; known: 2.0, 3.0"):
+        build.build_fmus(dest=tmp_path, fmi="4.0")
+    with pytest.raises(ValueError, match=r"unknown FMI interface 'sc'; known: cs, me"):
+        build.ensure_fmus(tmp_path, interface="sc")
+
+
+def test_each_variant_has_its_own_cache_folder_and_guids(tmp_path, monkeypatch):
+    monkeypatch.setenv("PMLM_CACHE_DIR", str(tmp_path))
+    cs, me = build.default_dest(), build.default_dest("2.0", "me")
+    assert me == cs / "fmi2" / "me"
+    digest = build.source_stamp()
+    guids = {build.fmu_guid(digest, "PMLMPlant", "2.0", i) for i in build.INTERFACE_TYPES}
+    assert len(guids) == 2
+    first = build.ensure_fmus(interface="me")
+    assert first["PMLMPlant"].parent == me
+    stamp = {n: p.stat().st_mtime_ns for n, p in first.items()}
+    assert {n: p.stat().st_mtime_ns for n, p in build.ensure_fmus(interface="me").items()} \
+        == stamp  # up to date: nothing rebuilt
+    assert not (cs / "PMLMPlant.fmu").exists()  # the co-simulation FMUs are not touched
+
+
+@pytest.mark.parametrize("interface", build.INTERFACE_TYPES)
+def test_slave_module_is_the_model_over_the_adapter(interface):
+    """Two lines and the class pythonfmu's binary looks for (``class X(Fmi2Slave):``)."""
+    text = build.slave_module_text("PMLMPlant", "2.0", interface, "0123456789ab")
+    assert re.search(r"^class (\w+)\(\s*Fmi2Slave\s*\)\s*:", text, re.M).group(1) == "PMLMPlant"
+    assert f'Fmi2Slave = slave_base(Plant, "{interface}")' in text
+    assert "from _pmlm_fmu_plant_0123456789ab import Plant" in text
+
+
+def test_an_fmu_of_another_variant_is_never_rebuilt_over(tmp_path):
+    """``pmlm run --fmu-dir DIR`` (ensure_fmus, FMI 2.0 co-simulation) on a folder of
+    Model Exchange FMUs: exit 2 naming the file and what it is; the FMUs are untouched."""
+    me = build.build_fmus(dest=tmp_path / "me", interface="me")
+    before = {p: p.read_bytes() for p in me}
+    with pytest.raises(build.ForeignFmuError, match="is an FMI 2.0 ModelExchange FMU, not "
+                       "the FMI 2.0 CoSimulation one asked for"):
+        build.ensure_fmus(tmp_path / "me")
+    p = _pmlm("run", "quickstart", "--fmu-dir", str(tmp_path / "me"), "--no-plots", "--out",
+              str(tmp_path / "out"), env_dir=tmp_path / "cache")
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert "--fmu-dir" in p.stderr and "PMLMPlant.fmu is an FMI 2.0 ModelExchange FMU" in \
+        p.stderr, p.stderr
+    assert {q: q.read_bytes() for q in me} == before
+    assert build.ensure_fmus(tmp_path / "me", interface="me").keys() == set(build.FMU_NAMES)
+
+
+def test_fmi3_without_pythonfmu3_says_what_to_install(tmp_path, monkeypatch, capsys):
+    from pmlm_model.cli import main
+
+    monkeypatch.setitem(sys.modules, "pythonfmu3", None)  # as if it were not installed
+    assert main(["build", "--fmi", "3", "--dest", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err
+    assert "FMI 3.0 FMUs need pythonfmu3 (pip install 'pmlm-model[fmi3]')" in err, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1

@@ -97,14 +97,12 @@ def test_an_fmu_changed_since_its_build_or_without_a_digest_is_rebuilt(fmus, cac
 
 def test_an_fmi3_fmu_changed_since_its_build_is_rebuilt(cache) -> None:
     pytest.importorskip("pythonfmu3")
-    from pmlm_model.fmus.builder3 import ensure_fmus3
-
-    got = ensure_fmus3("cs")
+    got = build.ensure_fmus(fmi="3.0")
     fresh = {n: p.read_bytes() for n, p in got.items()}
     with zipfile.ZipFile(got["Trajectory"]) as zf:
         member = next(n for n in zf.namelist() if n.startswith("resources/") and n.endswith(".py"))
     _rezip(got["Trajectory"], member, b"\n")
-    assert ensure_fmus3("cs") == got
+    assert build.ensure_fmus(fmi="3.0") == got
     assert {n: p.read_bytes() for n, p in got.items()} == fresh
 
 
