@@ -1,7 +1,8 @@
-"""The names README.md and docs/*.md give exist: every module path (on disk), every
-dotted module or attribute (importable), every ``pmlm`` command and every ``--option``
-written after a command (in the ``pmlm`` parser itself), so that a rename cannot leave the
-docs behind."""
+"""The names README.md, docs/*.md and pmlm_model/fmus/native/README.md give exist, so that
+a rename cannot leave the docs behind: every path in the repository (on disk), every dotted
+module or attribute (in the module's source), every section named by title or anchor (a
+heading of its page), every ``pmlm`` command and every ``--option`` written after one (in
+the ``pmlm`` parser itself); ``pmlm --help`` groups the commands as README.md does."""
 
 from __future__ import annotations
 
@@ -59,24 +60,20 @@ def _code(text: str) -> Iterator[tuple[int, str]]:
         yield held
 
 
-def _commands() -> dict[str, argparse.ArgumentParser]:
-    """Each ``pmlm`` subcommand (aliases too) and its parser."""
-    parser = make_parser()
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            return dict(action.choices)
-    raise AssertionError("pmlm has no subcommands")
-
-
-def _options(parser: argparse.ArgumentParser) -> set[str]:
-    return {o for a in parser._actions for o in a.option_strings}
-
-
 def _sub(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    """The parser's subcommands (aliases too), each with its parser."""
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
             return dict(action.choices)
     return {}
+
+
+def _commands() -> dict[str, argparse.ArgumentParser]:
+    return _sub(make_parser())
+
+
+def _options(parser: argparse.ArgumentParser) -> set[str]:
+    return {o for a in parser._actions for o in a.option_strings}
 
 
 def _shown(page: Path) -> str:
