@@ -1,8 +1,10 @@
 #!/usr/bin/env python3
-"""Memory per instantiate/free cycle of an FMU on the native binaries, in plain fmpy.
+"""Memory per instantiate/free cycle of an FMU on the native binaries, in plain fmpy,
+and per ``pmlm run`` in one process.
 
     python benchmarks/native_leak.py [--n 1000] [--fmu Trajectory] [--fmi 2|3]
         [--binary FILE]
+    python benchmarks/native_leak.py --runs [--n 1000]
 
 Each cycle is what fmpy does for one instance: load the FMU's library, fmi2Instantiate
 (fmi3InstantiateCoSimulation), set up, initialise, one step, terminate, free the instance
@@ -12,6 +14,11 @@ Prints the resident set size growth per cycle over the last ``--n`` cycles (afte
 warm up) and how many adapter classes are alive after ``gc.collect()``: with the adapter
 kept in ``sys.modules`` (one module per adapter text) that is one per standard, whatever
 the number of loads.
+
+``--runs``: the whole command instead, ``pmlm run quickstart --stop 0.01 --no-plots``
+through ``pmlm_model.cli.main`` in this process (the FMUs unpacked and loaded, the
+co-simulation, the result folder written and replaced), ``--n`` times after 50 to warm
+up: the RSS growth per run.
 """
 
 from __future__ import annotations
@@ -32,7 +39,12 @@ WARMUP = 50
 
 
 def rss_kib() -> float:
-    """The resident set size of this process (KiB)."""
+    """The resident set size of this process (KiB), after glibc's malloc_trim(0) has given
+    back what the allocator keeps of freed memory (free memory held is not a leak)."""
+    if sys.platform == "linux":
+        import ctypes
+
+        ctypes.CDLL(None).malloc_trim(0)
     with open("/proc/self/statm") as f:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1024
 
@@ -88,14 +100,43 @@ def cycles(where: Path, fmi: str, n: int) -> tuple[float, int]:
     return (rss_kib() - before) / n, adapter_classes()
 
 
+def runs(n: int, out: Path) -> float:
+    """WARMUP + n in-process ``pmlm run``s; the RSS growth per run over the n (KiB)."""
+    from pmlm_model.cli import main as pmlm
+
+    argv = ["run", "quickstart", "--stop", "0.01", "--no-plots", "--quiet", "--out", str(out)]
+
+    def one() -> None:
+        if pmlm(argv) != 0:
+            raise SystemExit(f"pmlm {' '.join(argv)} failed")
+
+    for _ in range(WARMUP):
+        one()
+    gc.collect()
+    before = rss_kib()
+    for _ in range(n):
+        one()
+    gc.collect()
+    return (rss_kib() - before) / n
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--runs", action="store_true", help="per pmlm run in one process")
     ap.add_argument("--fmu", default="Trajectory")
     ap.add_argument("--fmi", choices=("2", "3"), default="2")
     ap.add_argument("--binary", type=Path, help="another build of the native binary")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="pmlm_leak_"))
+    if args.runs:
+        try:
+            growth = runs(args.n, tmp / "quickstart")
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        print(f"pmlm run quickstart --stop 0.01: RSS {growth:+.2f} KiB per run over {args.n} "
+              f"runs in one process (after {WARMUP})")
+        return 0
     try:
         fmus = build(args.fmi, tmp / "fmus")
         fmu = next(p for name, p in fmus.items() if name.endswith(args.fmu))

@@ -37,3 +37,16 @@ def test_instantiate_free_cycles_keep_one_adapter(fmi, tmp_path):
     growth, classes = float(m.group(1)), int(m.group(2))
     assert classes == 3, p.stdout  # Instance, Fmi2Instance, Fmi3Instance: once
     assert growth <= 8.0, p.stdout
+
+
+def test_pmlm_runs_in_one_process_do_not_grow(tmp_path):
+    """Per ``pmlm run`` in one process (the benchmark measures about 0.1 to 0.6 KiB per run
+    after its warm-up; the bound is generous)."""
+    p = subprocess.run([sys.executable, str(REPO / "benchmarks" / "native_leak.py"), "--runs",
+                        "--n", "60"], capture_output=True, text=True, timeout=600,
+                       cwd=tmp_path, env={**os.environ, "PMLM_CACHE_DIR": str(tmp_path)})
+    assert p.returncode == 0, p.stderr[-2000:]
+    m = re.search(r"RSS ([-+][0-9.]+) KiB per run", p.stdout)
+    assert m, p.stdout
+    assert float(m.group(1)) <= 16.0, p.stdout
+
