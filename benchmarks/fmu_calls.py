@@ -7,7 +7,7 @@ For each FMU folder given (default: the current build, pmlm_model.fmus.builder.e
 folders given are used as they are, never rebuilt) and, unless ``--no-pythonfmu``, a copy
 of it with pythonfmu 0.7.0's own linux64 binary in place of the shipped one (what the
 win64 FMUs run on), each FMU is initialised and called through the master's binding
-(pmlm_model/cosim/fmi.py ``Slave``: the raw fmi2 functions bound to the instance) with
+(pmlm_model/cosim/fmi/cs_instance.py ``Slave``: the raw fmi2 functions bound to the instance) with
 preallocated ctypes buffers, as the coupling calls them:
 
 - ``setReal``: every input the standard loop connects (a new value each call);
@@ -43,7 +43,7 @@ H = 1e-4
 
 def loop_variables(name: str) -> tuple[list[str], list[str]]:
     """(inputs set, outputs read) of FMU type ``name`` in the standard closed loop."""
-    from pmlm_model.cosim.catalog import STANDARD_LOOP
+    from pmlm_model.cosim.scenario.fmu_types import STANDARD_LOOP
 
     ins = [i for _, _, dst, i in STANDARD_LOOP if dst == name]
     outs = list(dict.fromkeys(o for src, o, _, _ in STANDARD_LOOP if src == name))
@@ -54,7 +54,7 @@ class Calls:
     """One initialised instance, its raw functions and ctypes buffers."""
 
     def __init__(self, path: Path, name: str) -> None:
-        from pmlm_model.cosim.fmi import FmuLog, Slave
+        from pmlm_model.cosim.fmi.cs_instance import FmuLog, Slave
 
         self.slave = Slave("bench", name, path, extract(str(path)), FmuLog())
         self.slave.instantiate()

@@ -60,7 +60,7 @@ def build_noop(dest: Path) -> dict[str, Path]:
     builds them (its own binary)."""
     from pythonfmu import FmuBuilder
 
-    from pmlm_model.cosim.catalog import FMU_TYPES
+    from pmlm_model.cosim.scenario.fmu_types import FMU_TYPES
 
     out = {}
     for name, ft in FMU_TYPES.items():
@@ -88,8 +88,8 @@ def on_binary(fmus: dict[str, Path], which: str, dest: Path) -> dict[str, Path]:
 def loop_figures(repeats: int, stop: float = 0.5, step: float = 1e-4,
                  fmus: dict[str, Path] | None = None) -> tuple[int, dict[str, tuple]]:
     """(macro steps, case -> (median wall us/step, median CPU us/step)) of the four loops."""
-    from pmlm_model.cosim.master import run_scenario
-    from pmlm_model.cosim.scenario import load_scenario
+    from pmlm_model.cosim.run.master import run_scenario
+    from pmlm_model.cosim.scenario.scenario_file import load_scenario
     from pmlm_model.fmus.builder import ensure_fmus
 
     fmus = fmus or ensure_fmus()
@@ -134,7 +134,7 @@ def model_work(sc) -> tuple[float, float]:
     plant step, the control law, the trajectory and the disturbance of every step, as
     the FMUs compute them (pmlm_model.analysis.sampled.zoh_loop)."""
     from pmlm_model.analysis.sampled import PlantNumerics, zoh_loop
-    from pmlm_model.cosim.reference import closed_loop
+    from pmlm_model.cosim.run.reference_run import closed_loop
 
     plant = sc.fmus["plant"].parameters
     numerics = PlantNumerics(**{k: plant[k] for k in ("integrator", "h_int", "tolerance")

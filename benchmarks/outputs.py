@@ -15,10 +15,10 @@ from pathlib import Path
 
 
 def main() -> None:
-    from pmlm_model.cosim.checked import run_checked
-    from pmlm_model.cosim.folder import OutputFolder
-    from pmlm_model.cosim.outputs import write_outputs, write_result
-    from pmlm_model.cosim.scenario import load_scenario, resolve_scenario
+    from pmlm_model.cosim.output.output_folder import OutputFolder
+    from pmlm_model.cosim.output.run_files import write_outputs, write_result
+    from pmlm_model.cosim.run.checked_run import run_checked
+    from pmlm_model.cosim.scenario.scenario_file import load_scenario, resolve_scenario
     from pmlm_model.fmus.builder import ensure_fmus
 
     ap = argparse.ArgumentParser()

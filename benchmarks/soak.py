@@ -97,7 +97,7 @@ def check_wrapper(paths: dict[str, Path], binary: Path) -> None:
 
 def prepare(work: Path, which: str) -> dict[str, Path]:
     """Build the four FMUs with the chosen wrapper and the quickstart container into work/."""
-    from pmlm_model.cosim.scenario import load_scenario
+    from pmlm_model.cosim.scenario.scenario_file import load_scenario
     from pmlm_model.fmus.builder import build_fmus
     from pmlm_model.interop.container import build_container
 

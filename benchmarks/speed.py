@@ -38,9 +38,9 @@ def cosim_vs_reference(fmus, name: str, repeat: int, algorithms: list[str]
     """(reference s, {algorithm: (co-simulation s, max |dy| m, accepted steps, y inside
     the bounds)}), medians, each repeat running the reference and every algorithm
     (model-exchange: the FMI 3.0 Model Exchange FMUs, ``fmus`` None)."""
-    from pmlm_model.cosim.master import run_scenario
-    from pmlm_model.cosim.reference import attach_reference_dy, run_reference
-    from pmlm_model.cosim.scenario import load_scenario, resolve_scenario
+    from pmlm_model.cosim.run.master import run_scenario
+    from pmlm_model.cosim.run.reference_run import attach_reference_dy, run_reference
+    from pmlm_model.cosim.scenario.scenario_file import load_scenario, resolve_scenario
 
     sc = load_scenario(resolve_scenario(name))
     ref_t: list[float] = []
@@ -70,8 +70,8 @@ def stress_sample(fmus, repeat: int, algorithm: str, index: int = 0
     median CPU time of ``repeat`` runs in this process."""
     from pmlm_model.campaign.spec import campaign_scenario, draw_sample, load_campaign, to_sets
     from pmlm_model.campaign.tasks import result_row
-    from pmlm_model.cosim.master import run_scenario
-    from pmlm_model.cosim.scenario import resolve_scenario
+    from pmlm_model.cosim.run.master import run_scenario
+    from pmlm_model.cosim.scenario.scenario_file import resolve_scenario
 
     sc0, spec = load_campaign(resolve_scenario("stress_sine_02mm_constrained"))
     sc = campaign_scenario(sc0, spec)
@@ -110,7 +110,7 @@ def libcosim_settable(sc):
 
 def ours_vs_libcosim(fmus, repeat: int) -> tuple[float, float, str]:
     """(ours Jacobi s, libcosim s, note) on quickstart, medians."""
-    from pmlm_model.cosim.scenario import load_scenario, resolve_scenario
+    from pmlm_model.cosim.scenario.scenario_file import load_scenario, resolve_scenario
     from pmlm_model.interop.crossrun import run_libcosim, run_ours
     from pmlm_model.interop.ssp import enumerations_set, export_ssp
 
@@ -134,7 +134,7 @@ def campaign_rate(fmus, workers: int, samples: int) -> float:
     """Samples per second of the experiment's campaign on ``workers`` local workers."""
     from pmlm_model.campaign.runs import run_campaign
     from pmlm_model.campaign.spec import campaign_scenario, load_campaign
-    from pmlm_model.cosim.scenario import resolve_scenario
+    from pmlm_model.cosim.scenario.scenario_file import resolve_scenario
 
     sc0, spec = load_campaign(resolve_scenario("paper_exp_sine_constrained"))
     sc = campaign_scenario(sc0, spec)

@@ -4,7 +4,7 @@
 under a folder) and makes one test item per check of its ``[checks]`` table (run
 completed, bounds y_max / y_min, MAXE, RMSE, settling time, max |dy| against the
 monolithic reference). The scenario runs once per file, through
-``cosim.checked.run_checked``, when its first item runs; a failing check fails its item
+``cosim.run.checked_run.run_checked``, when its first item runs; a failing check fails its item
 with the value, the limit and the time it refers to.
 
 Without ``--pmlm-scenarios`` the plugin does nothing. Without test paths on the command
@@ -87,7 +87,7 @@ def expected_checks(sc) -> list[str]:
     """
     import numpy as np
 
-    from .cosim.results import RunResult, evaluate
+    from .cosim.engine.results import RunResult, evaluate
 
     ch = sc.checks
     cols = {c: np.zeros(1) for c in (ch.signal, ch.trajectory, ch.voltage) if c}
@@ -101,9 +101,9 @@ class ScenarioFile(pytest.File):
     """A scenario file: its checks are the items; the run is shared by them."""
 
     def collect(self):
-        from .cosim.algorithms import check_experiment
+        from .cosim.algorithms.registry import check_experiment
         from .cosim.errors import ScenarioError
-        from .cosim.scenario import load_scenario
+        from .cosim.scenario.scenario_file import load_scenario
 
         try:
             self.scenario = load_scenario(self.path)
@@ -118,7 +118,7 @@ class ScenarioFile(pytest.File):
     def result(self):
         """The checked run (once per file); re-raises the run's exception for every item."""
         if self._outcome is None:
-            from .cosim.checked import run_checked
+            from .cosim.run.checked_run import run_checked
 
             fmu_dir = self.config.getoption("pmlm_fmu_dir")
             try:

@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 
 from pmlm_model.cli import main
-from pmlm_model.cosim.coupling import free, gauss_seidel_step, restore, save, settle
-from pmlm_model.cosim.plan import Plan, compile_plan
-from pmlm_model.cosim.scenario import load_scenario
-from pmlm_model.cosim.system import System
+from pmlm_model.cosim.engine.coupling import free, gauss_seidel_step, restore, save, settle
+from pmlm_model.cosim.engine.plan import Plan, compile_plan
+from pmlm_model.cosim.engine.system import System
+from pmlm_model.cosim.scenario.scenario_file import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
@@ -130,9 +130,9 @@ def test_implicit_iteration_ends_once_the_states_are_settled(fmus, monkeypatch) 
     """The secant iteration ends when what is left of it moves y, y_dot by at most a tenth
     of the tolerance (ImplicitStep.KAPPA), not only at the residual test: far fewer
     evaluations for the same steps and the same distance to the monolithic reference."""
-    from pmlm_model.cosim.adaptive import ImplicitStep
-    from pmlm_model.cosim.master import run_scenario
-    from pmlm_model.cosim.reference import attach_reference_dy, run_reference
+    from pmlm_model.cosim.algorithms.adaptive import ImplicitStep
+    from pmlm_model.cosim.run.master import run_scenario
+    from pmlm_model.cosim.run.reference_run import attach_reference_dy, run_reference
 
     sc = load_scenario(SCENARIOS / "paper_sim_step_constrained.toml").with_overrides(stop=0.3)
     ref = run_reference(sc)

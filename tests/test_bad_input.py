@@ -205,7 +205,7 @@ def test_step_limit_stops_a_variable_step_run_with_its_results(tmp_path, fmu_dir
 
 def test_unexpected_errors_are_one_line_unless_debug(tmp_path, fmu_dir, capsys,
                                                      monkeypatch) -> None:
-    import pmlm_model.cosim.checked as run_module
+    import pmlm_model.cosim.run.checked_run as run_module
 
     def broken(*args, **kwargs):
         raise RuntimeError("something inside broke")
@@ -275,8 +275,8 @@ def _corrupt_fmus(plant: Path, tmp: Path) -> dict[str, tuple[Path, str]]:
 SCRIPT = """
 import json, sys
 from pathlib import Path
-from pmlm_model.cosim.scenario import load_scenario
-from pmlm_model.cosim.master import run_scenario
+from pmlm_model.cosim.scenario.scenario_file import load_scenario
+from pmlm_model.cosim.run.master import run_scenario
 from pmlm_model.cosim.errors import FmuFileError
 fmus = json.loads(sys.argv[1])
 try:

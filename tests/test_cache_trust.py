@@ -1,5 +1,5 @@
 """Folders and FMUs another user could change are never used (pmlm_model/fmus/cache.py,
-pmlm_model/cosim/unpacked.py): a cache folder of another account or writable by others
+pmlm_model/cosim/fmi/unpacked.py): a cache folder of another account or writable by others
 is refused (exit 2, one line naming it), an FMU of another account or modified since it
 was built is rebuilt, and a TMPDIR others could write to is not unpacked into. The
 tampered FMUs append code to the plant's slave module that writes a marker file: the
@@ -198,7 +198,7 @@ def test_a_tmpdir_others_can_write_is_not_unpacked_into(fmus, tmp_path) -> None:
 def test_a_replaced_unpacked_folder_is_not_reused(fmus, tmp_path) -> None:
     """The process's folder of unpacked FMUs, renamed away and a look-alike put in its
     place (as another user could in a TMPDIR writable by others): unpacked anew."""
-    from pmlm_model.cosim import unpacked
+    from pmlm_model.cosim.fmi import unpacked
 
     fmu = tmp_path / "T.fmu"
     shutil.copyfile(fmus["Trajectory"], fmu)

@@ -1,5 +1,5 @@
 """The folders of ``pmlm campaign``, ``pmlm sweep`` and ``pmlm report --work`` are pmlm's
-own, as those of ``pmlm run`` (cosim/folder.py): a user's folder or file in the way is
+own, as those of ``pmlm run`` (cosim/output/output_folder.py): a user's folder or file in the way is
 never overwritten or deleted (exit 2 naming it, unless --force), a symlink inside is
 never written through, a second campaign into a folder one is writing is refused, and
 ``--resume`` continues the folder it recognises as its own.
@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from pmlm_model.cli import main
-from pmlm_model.cosim.folder import MARKER, OutputFolder
+from pmlm_model.cosim.output.output_folder import MARKER, OutputFolder
 
 ROOT = Path(__file__).resolve().parents[1]
 CAMPAIGN = str(ROOT / "scenarios" / "paper_exp_sine_constrained.toml")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pmlm_model.cli import main
-from pmlm_model.cosim.outputs import read_csv
+from pmlm_model.cosim.output.run_files import read_csv
 
 
 @pytest.fixture(scope="module")

@@ -16,8 +16,8 @@ from fmpy.util import read_ref_opt_file
 import pmlm_model
 from pmlm_model import core
 from pmlm_model.analysis.sampled import PlantNumerics, zoh_loop
-from pmlm_model.cosim.reference import closed_loop
-from pmlm_model.cosim.scenario import load_scenario, resolve_scenario
+from pmlm_model.cosim.run.reference_run import closed_loop
+from pmlm_model.cosim.scenario.scenario_file import load_scenario, resolve_scenario
 from pmlm_model.verification.crosscheck import CrossCheckError, container_case, model_dir
 
 MODELS = ["PMLMPlant", "RobustBoundedController", "Trajectory", "Disturbance",

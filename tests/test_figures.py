@@ -18,7 +18,7 @@ import pytest
 
 from pmlm_model.analysis.metrics import final_window_start, ultimate_error
 from pmlm_model.cli import main
-from pmlm_model.cosim.scenario import ScenarioError, load_scenario
+from pmlm_model.cosim.scenario.scenario_file import ScenarioError, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = (ROOT / "scenarios" / "quickstart.toml").read_text()
@@ -138,8 +138,8 @@ def test_versus_names_a_scenario_that_exists(tmp_path, capsys) -> None:
 def test_figures_have_both_runs(tmp_path, fmus) -> None:
     """plots.figures draws the Figures: both runs' lines in each, the bounds, the
     guarantee's bound as a line of its own when given."""
-    from pmlm_model.cosim.master import run_scenario
-    from pmlm_model.cosim.plots import figures, legend_labels
+    from pmlm_model.cosim.output.plots import figures, legend_labels
+    from pmlm_model.cosim.run.master import run_scenario
 
     a = load_scenario(_scenario(tmp_path, "a", extra='[plots]\nsignals = ["plant.y_dot"]\n'))
     b = load_scenario(_scenario(tmp_path, "b", constrained=False))

@@ -13,7 +13,7 @@ import sys
 import pytest
 from fmpy import extract
 
-from pmlm_model.cosim.fmi import FmuLog, Slave
+from pmlm_model.cosim.fmi.cs_instance import FmuLog, Slave
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="the linux64 binary only")
 

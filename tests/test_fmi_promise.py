@@ -14,13 +14,13 @@ from pathlib import Path
 
 import pytest
 
-from pmlm_model.cosim.coupling import gauss_seidel_step, restore, save, settle
+from pmlm_model.cosim.engine.coupling import gauss_seidel_step, restore, save, settle
+from pmlm_model.cosim.engine.plan import compile_plan
+from pmlm_model.cosim.engine.system import System
 from pmlm_model.cosim.errors import FMUCallError
-from pmlm_model.cosim.fmi import Slave
-from pmlm_model.cosim.master import run_scenario
-from pmlm_model.cosim.plan import compile_plan
-from pmlm_model.cosim.scenario import load_scenario
-from pmlm_model.cosim.system import System
+from pmlm_model.cosim.fmi.cs_instance import Slave
+from pmlm_model.cosim.run.master import run_scenario
+from pmlm_model.cosim.scenario.scenario_file import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 STEP = ROOT / "scenarios" / "paper_sim_step_constrained.toml"

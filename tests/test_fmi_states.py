@@ -1,4 +1,4 @@
-"""FMU states through the master's binding (cosim/fmi.py ``Slave``) on the FMUs' own binary.
+"""FMU states through the master's binding (cosim/fmi/cs_instance.py) on the FMUs' own binary.
 
 A state handed back with ``free_state`` is kept and updated by the next ``get_state``
 (fmi2GetFMUstate with a state passed in, FMI 2.0 section 2.1.8), which our binary
@@ -16,7 +16,7 @@ import sys
 import pytest
 from fmpy import extract
 
-from pmlm_model.cosim.fmi import FmuLog, Slave
+from pmlm_model.cosim.fmi.cs_instance import FmuLog, Slave
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="the linux64 binary only")
 

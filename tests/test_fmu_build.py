@@ -221,7 +221,7 @@ def test_model_description_is_the_interface_table(fmus, name):
 
 def test_catalog_and_reference_units_derive_from_the_tables():
     from pmlm_model.analysis import monolithic
-    from pmlm_model.cosim import catalog
+    from pmlm_model.cosim.scenario import fmu_types as catalog
 
     for name, ft in catalog.FMU_TYPES.items():
         table = interfaces.variables(name)

@@ -86,8 +86,8 @@ def test_a_run_of_our_master_leaves_fmpy_s_own_logging_working(fmus, capsys):
     silent, and crashed once the callback's memory was reused)."""
     import gc
 
-    from pmlm_model.cosim.master import run_scenario
-    from pmlm_model.cosim.scenario import load_scenario
+    from pmlm_model.cosim.run.master import run_scenario
+    from pmlm_model.cosim.scenario.scenario_file import load_scenario
 
     root = Path(__file__).resolve().parents[1]
     sc = load_scenario(root / "scenarios" / "quickstart.toml").with_overrides(stop=1e-3)

@@ -11,8 +11,8 @@ import pytest
 
 from pmlm_model.core import ControllerParams, PlantParams, mass, to_x, to_y, vel_to_y
 from pmlm_model.core import controller as core_controller
-from pmlm_model.cosim.reference import run_reference
-from pmlm_model.cosim.scenario import load_scenario
+from pmlm_model.cosim.run.reference_run import run_reference
+from pmlm_model.cosim.scenario.scenario_file import load_scenario
 from pmlm_model.verification import guarantee
 from pmlm_model.verification.guarantee import (
     compute_guarantee,
@@ -211,7 +211,7 @@ def test_pushes_beyond_F_max_and_a_small_mass_set_are_reported():
 
 
 def test_guarantee_module_does_not_import_fmpy():
-    code = ("import sys, pmlm_model.verification.guarantee, pmlm_model.cosim.reference; "
+    code = ("import sys, pmlm_model.verification.guarantee, pmlm_model.cosim.run.reference_run; "
             "print(any(m == 'fmpy' or m.startswith('fmpy.') for m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)

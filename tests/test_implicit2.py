@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from pmlm_model.cli import main
-from pmlm_model.cosim import fmi
+from pmlm_model.cosim.fmi import cs_instance as fmi
 
 ROOT = Path(__file__).resolve().parents[1]
 FIRST_PEAK = ROOT / "tests" / "data" / "sine_first_peak.toml"
@@ -99,7 +99,7 @@ def test_holds_where_the_stiff_loop_relaxes_within_a_step(tmp_path, fmu_dir,
     """The constrained step's start (|v| ~ 1e4 V near the bound): the step-by-step choice
     holds there, as "implicit" would, and takes far fewer steps than ramping throughout,
     as close to the monolithic reference."""
-    from pmlm_model.cosim.trapezoidal import TrapezoidalStep
+    from pmlm_model.cosim.algorithms.implicit import TrapezoidalStep
 
     step = ROOT / "scenarios" / "paper_sim_step_constrained.toml"
     args = ("--algorithm", "implicit2", "--stop", "0.1")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pmlm_model.cosim.scenario import load_scenario
+from pmlm_model.cosim.scenario.scenario_file import load_scenario
 from pmlm_model.interop import crossrun
 
 REPO = Path(__file__).resolve().parent.parent

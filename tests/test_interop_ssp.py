@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from pmlm_model.cli import main
-from pmlm_model.cosim.scenario import load_scenario
+from pmlm_model.cosim.scenario.scenario_file import load_scenario
 from pmlm_model.interop import crossrun
 from pmlm_model.interop.ssp import build_ssp, export_ssp, validate_ssp
 

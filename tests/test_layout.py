@@ -5,11 +5,12 @@ the CLI."""
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "pmlm_model"
 #: The one module that may call fmpy's raw functions and the binding's private ones.
-BINDING = "pmlm_model.cosim.fmi"
+BINDING = "pmlm_model.cosim.fmi.cs_instance"
 PRIVATE_FMI = {"_do", "_set", "_get", "_functions"}
 
 
@@ -115,9 +116,10 @@ def test_the_graph_sees_every_kind_of_import() -> None:
     """The checker finds imports at module level, in functions and under TYPE_CHECKING,
     relative and absolute (else the tests below could not fail)."""
     g = _graph()
-    assert "pmlm_model.cosim.scenario" in g["pmlm_model.cosim.plan"]  # module level
-    assert "pmlm_model.fmus.builder" in g["pmlm_model.cosim.master"]  # in a function
-    assert "pmlm_model.cosim.results" in g["pmlm_model.cosim.plots"]  # TYPE_CHECKING
+    cosim = "pmlm_model.cosim"
+    assert f"{cosim}.scenario.scenario_file" in g[f"{cosim}.engine.plan"]  # module level
+    assert "pmlm_model.fmus.builder" in g["pmlm_model.cosim.run.master"]  # in a function
+    assert "pmlm_model.cosim.engine.results" in g["pmlm_model.cosim.output.plots"]  # TYPE_CHECKING
     assert "pmlm_model.cosim" in g["pmlm_model.cli.run"]  # the package above what it imports
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == [["a", "b", "c"]]
 
@@ -151,19 +153,78 @@ def test_nothing_outside_the_cli_imports_it() -> None:
     assert {n: d for n, d in bad.items() if d} == {}
 
 
-def test_cosim_stages_import_only_the_stages_above_them() -> None:
-    """The order of pmlm_model/cosim's docstring is the order of its imports."""
-    import re
+COSIM = PACKAGE / "cosim"
 
+
+def _rooms() -> list[str]:
+    """The rooms of pmlm_model/cosim in the order of its docstring (``    name/  ...``)."""
     import pmlm_model.cosim as cosim
 
-    doc = cosim.__doc__ or ""
-    helpers = set(re.findall(r"(\w+)\.py", doc.split("\n\n")[1]))
-    stages = re.findall(r"^    (\w+)\.py", doc, re.M)
-    modules = {p.stem for p in (PACKAGE / "cosim").glob("*.py")}
-    assert set(stages) | helpers | {"__init__"} == modules
+    return re.findall(r"^    (\w+)/", cosim.__doc__ or "", re.M)
+
+
+def _may_import(room: str) -> set[str]:
+    """The rooms a room's __init__ docstring says it may import ("May import: a, b")."""
+    doc = ast.get_docstring(ast.parse((COSIM / room / "__init__.py").read_text("utf-8"))) or ""
+    line = re.search(r"^May import: (.*)$", doc, re.M)
+    assert line, f"cosim/{room}/__init__.py says nothing of what it may import"
+    words = re.sub(r"\(.*?\)", "", line[1]).replace(".", " ").replace(",", " ").split()
+    return {w for w in words if w in _rooms()}
+
+
+def _room_of(module: str) -> str | None:
+    """The room of a cosim module (None: the package root, e.g. cosim.errors)."""
+    parts = module.split(".")
+    return parts[2] if len(parts) > 3 else None
+
+
+def test_cosim_is_rooms_of_at_most_ten_modules() -> None:
+    """Every folder under cosim holds at most 10 modules; the root holds only the
+    package and errors.py; each room is in the package docstring."""
+    for folder in [COSIM, *(p for p in COSIM.rglob("*") if p.is_dir() and p.name != "__pycache__")]:
+        modules = [p for p in folder.glob("*.py") if p.name != "__init__.py"]
+        assert len(modules) <= 10, (folder, len(modules))
+    assert {p.name for p in COSIM.glob("*.py")} == {"__init__.py", "errors.py"}
+    folders = {p.name for p in COSIM.iterdir() if (p / "__init__.py").exists()}
+    assert folders == set(_rooms())
+
+
+def test_each_room_lists_its_modules() -> None:
+    """A room's __init__ names every module it holds (``    name.py  what it holds``)."""
+    for room in _rooms():
+        init = COSIM / room / "__init__.py"
+        listed = set(re.findall(r"^    (\w+)\.py", init.read_text("utf-8"), re.M))
+        held = {p.stem for p in init.parent.glob("*.py") if p.stem != "__init__"}
+        assert listed == held, (room, listed ^ held)
+
+
+def test_cosim_rooms_import_only_the_rooms_above_them() -> None:
+    """A room's modules import only their own room, errors.py and the rooms its
+    __init__ names, and those rooms come before it in cosim's docstring."""
+    rooms = _rooms()
+    assert rooms[:2] == ["scenario", "fmi"] and rooms[-1] == "output", rooms
     graph = _graph()
-    for k, name in enumerate(stages):
-        deps = {d.rpartition(".")[2] for d in graph[f"pmlm_model.cosim.{name}"]
-                if d.startswith("pmlm_model.cosim.")}
-        assert deps <= set(stages[:k]) | helpers, (name, deps - set(stages[:k]) - helpers)
+    bad = []
+    for k, room in enumerate(rooms):
+        allowed = _may_import(room)
+        assert allowed <= set(rooms[:k]), (room, allowed - set(rooms[:k]))
+        for name, deps in graph.items():
+            if _room_of(name) != room or not name.startswith("pmlm_model.cosim."):
+                continue
+            for dep in deps:
+                if not dep.startswith("pmlm_model.cosim."):
+                    continue
+                other = _room_of(dep)
+                if other is not None and other != room and other not in allowed:
+                    bad.append(f"{name} imports {dep}")
+    assert bad == []
+
+
+def test_the_room_check_catches_an_upward_import() -> None:
+    """The room of a module, and a room that comes later is never allowed (else the test
+    above could not fail)."""
+    assert _room_of("pmlm_model.cosim.engine.plan") == "engine"
+    assert _room_of("pmlm_model.cosim.errors") is None
+    rooms = _rooms()
+    assert "output" not in _may_import("engine")
+    assert rooms.index("run") > rooms.index("algorithms") and "run" not in _may_import("algorithms")

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from pmlm_model.cli import main
-from pmlm_model.cosim.scenario import load_scenario
+from pmlm_model.cosim.scenario.scenario_file import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = str(ROOT / "scenarios" / "quickstart.toml")
@@ -364,7 +364,7 @@ def test_the_same_with_set(item, words, tmp_path, capsys) -> None:
 def test_an_integer_without_declared_bounds_is_an_fmi2_integer(monkeypatch) -> None:
     """An Integer parameter that declares no min/max takes what fmi2Integer holds."""
     import pmlm_model.interfaces as interfaces
-    from pmlm_model.cosim.scenario import INT32_RANGE, _integer_range
+    from pmlm_model.cosim.scenario.scenario_file import INT32_RANGE, _integer_range
 
     var = next(v for v in interfaces.variables("PMLMPlant") if v.name == "integrator")
     monkeypatch.setattr(interfaces, "variables",
@@ -377,7 +377,7 @@ def test_the_ranges_checked_are_those_the_fmus_declare(fmus) -> None:
     an Enumeration's values are its declared items."""
     from fmpy import read_model_description
 
-    from pmlm_model.cosim.scenario import _enum_items, _integer_range
+    from pmlm_model.cosim.scenario.scenario_file import _enum_items, _integer_range
 
     seen = 0
     for name, path in fmus.items():

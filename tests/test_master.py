@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pmlm_model.cosim.master import run_scenario
-from pmlm_model.cosim.plan import gauss_seidel_order
-from pmlm_model.cosim.reference import run_reference
-from pmlm_model.cosim.scenario import load_scenario
-from pmlm_model.cosim.system import System
+from pmlm_model.cosim.engine.plan import gauss_seidel_order
+from pmlm_model.cosim.engine.system import System
+from pmlm_model.cosim.run.master import run_scenario
+from pmlm_model.cosim.run.reference_run import run_reference
+from pmlm_model.cosim.scenario.scenario_file import load_scenario
 
 CASE = Path(__file__).parent / "data" / "convergence.toml"
 

@@ -13,7 +13,7 @@ from fmpy import extract
 
 from pmlm_model.bundled import scenarios_dir
 from pmlm_model.cli import main
-from pmlm_model.cosim.algorithms import ALGORITHMS
+from pmlm_model.cosim.algorithms.registry import ALGORITHMS
 from pmlm_model.fmus.builder import build_fmus
 
 

@@ -7,8 +7,8 @@ import pytest
 
 from pmlm_model.analysis.monolithic import ClosedLoop, simulate
 from pmlm_model.core import ControllerParams, MassError, PlantParams, Trajectory, TrajectoryKind
-from pmlm_model.cosim.reference import closed_loop
-from pmlm_model.cosim.scenario import load_scenario
+from pmlm_model.cosim.run.reference_run import closed_loop
+from pmlm_model.cosim.scenario.scenario_file import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 

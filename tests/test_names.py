@@ -20,9 +20,9 @@ from hypothesis import strategies as st
 
 from pmlm_model.cli import main
 from pmlm_model.cosim.errors import ScenarioError
-from pmlm_model.cosim.folder import file_name
-from pmlm_model.cosim.scenario import load_scenario
-from pmlm_model.cosim.validate import MAX_FILE_NAME, plain_name
+from pmlm_model.cosim.output.output_folder import file_name
+from pmlm_model.cosim.scenario.scenario_file import load_scenario
+from pmlm_model.cosim.scenario.value_checks import MAX_FILE_NAME, plain_name
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ROOT / "scenarios" / "quickstart.toml"

@@ -174,8 +174,8 @@ from pathlib import Path
 import numpy as np
 sys.path.insert(0, sys.argv[1])
 import soak
-from pmlm_model.cosim.master import run_scenario
-from pmlm_model.cosim.scenario import load_scenario
+from pmlm_model.cosim.run.master import run_scenario
+from pmlm_model.cosim.scenario.scenario_file import load_scenario
 from pmlm_model.fmus.builder import ensure_fmus
 
 fmus = ensure_fmus(sys.argv[2])
@@ -186,7 +186,7 @@ for n, p in stock.items():
     with zipfile.ZipFile(p) as zf:
         assert zf.read(f"binaries/linux64/{n}.so") == stock_bin.read_bytes()
 from fmpy import extract
-from pmlm_model.cosim.fmi import FmuLog, Slave
+from pmlm_model.cosim.fmi.cs_instance import FmuLog, Slave
 log = FmuLog()
 print("reuse_states", *(Slave("p", "PMLMPlant", f["PMLMPlant"], extract(str(f["PMLMPlant"])),
                               log).reuse_states for f in (fmus, stock)), flush=True)

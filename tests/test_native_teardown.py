@@ -36,7 +36,7 @@ def native_fmus(fmus, tmp_path_factory) -> dict[str, Path]:
     for name, p in paths.items():
         with zipfile.ZipFile(p) as zf:
             assert zf.read(f"binaries/linux64/{name}.so") == binary.read_bytes()
-    from pmlm_model.cosim.scenario import load_scenario
+    from pmlm_model.cosim.scenario.scenario_file import load_scenario
     from pmlm_model.interop.container import build_container
 
     sc = load_scenario(REPO / "scenarios" / "quickstart.toml").with_overrides(stop=soak.STOP)

@@ -225,7 +225,7 @@ def test_broken_check_of_a_stopped_run_still_fails(tmp_path, capsys) -> None:
 _SLOW_DRIVER = """
 import sys, time
 from pathlib import Path
-import pmlm_model.cosim.checked as run
+import pmlm_model.cosim.run.checked_run as run
 go, orig = Path(sys.argv[1]), run.run_checked
 def held(*a, **k):
     while not go.exists():
@@ -285,7 +285,8 @@ _KILL_DRIVER = """
 import json, os, signal, sys
 from pathlib import Path
 from pmlm_model.cli import main
-from pmlm_model.cosim import folder, outputs
+from pmlm_model.cosim.output import output_folder as folder
+from pmlm_model.cosim.output import run_files as outputs
 
 out, scenario = Path(sys.argv[1]), sys.argv[2]
 POINTS = [("outputs", "write_csv", "before"), ("outputs", "write_csv", "torn"),
@@ -339,7 +340,7 @@ def state():
 
 
 import fmpy.fmi2  # noqa: F401  (warm: what every child would import again)
-import pmlm_model.cosim.checked  # noqa: F401
+import pmlm_model.cosim.run.checked_run  # noqa: F401
 from pmlm_model.fmus.builder import ensure_fmus
 ensure_fmus()
 def left():

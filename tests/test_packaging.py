@@ -210,7 +210,7 @@ def test_names_resolve_from_any_directory(tmp_path, monkeypatch, capsys) -> None
     assert main(["list"]) == 0
     out = capsys.readouterr().out
     assert "LOCAL" in out and "(scenarios/quickstart.toml)" in out
-    from pmlm_model.cosim.scenario import load_scenario, resolve_scenario
+    from pmlm_model.cosim.scenario.scenario_file import load_scenario, resolve_scenario
 
     assert resolve_scenario("quickstart") == Path("scenarios/quickstart.toml")
     assert load_scenario(resolve_scenario("mine.toml")).experiment.stop == 0.01

@@ -9,17 +9,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pmlm_model.cosim.algorithms import ALGORITHM_NAMES, ALGORITHMS, check_experiment
+from pmlm_model.cosim.algorithms.registry import ALGORITHM_NAMES, ALGORITHMS, check_experiment
+from pmlm_model.cosim.engine.plan import compile_plan, output_grid
+from pmlm_model.cosim.engine.system import System
 from pmlm_model.cosim.errors import ScenarioError
-from pmlm_model.cosim.master import run_scenario
-from pmlm_model.cosim.plan import compile_plan, output_grid
-from pmlm_model.cosim.scenario import (
+from pmlm_model.cosim.run.master import run_scenario
+from pmlm_model.cosim.scenario.scenario_file import (
     DEFAULT_ALGORITHM,
     DEFAULT_OUTPUT_INTERVAL,
     load_scenario,
     parse_scenario,
 )
-from pmlm_model.cosim.system import System
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ROOT / "scenarios" / "quickstart.toml"

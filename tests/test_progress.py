@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from pmlm_model.cli import main
-from pmlm_model.cosim.progress import Ticks, shown
+from pmlm_model.cosim.engine.progress import Ticks, shown
 
 
 class _Terminal(io.StringIO):
@@ -82,8 +82,8 @@ def test_the_reference_shows_its_simulated_time_and_the_same_numbers(monkeypatch
     """A bar over simulated time on a terminal; the solution is that of a run without."""
     import numpy as np
 
-    from pmlm_model.cosim.reference import run_reference
-    from pmlm_model.cosim.scenario import load_scenario, resolve_scenario
+    from pmlm_model.cosim.run.reference_run import run_reference
+    from pmlm_model.cosim.scenario.scenario_file import load_scenario, resolve_scenario
 
     sc = load_scenario(resolve_scenario("quickstart")).with_overrides(stop=0.3)
     plain = run_reference(sc, progress=True)  # not a terminal: no bar, nothing fed

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from pmlm_model.cosim.scenario import load_scenario
+from pmlm_model.cosim.scenario.scenario_file import load_scenario
 from pmlm_model.pytest_plugin import expected_checks
 
 REPO = Path(__file__).resolve().parent.parent

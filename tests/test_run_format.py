@@ -10,8 +10,8 @@ import pytest
 from scipy.io import loadmat
 
 from pmlm_model.cli import main
-from pmlm_model.cosim.folder import MARKER
-from pmlm_model.cosim.outputs import mat_names, read_csv, read_mat
+from pmlm_model.cosim.output.output_folder import MARKER
+from pmlm_model.cosim.output.run_files import mat_names, read_csv, read_mat
 
 
 @pytest.fixture(scope="module")
@@ -49,9 +49,9 @@ def test_run_as_mat_holds_the_numbers_of_the_csv(tmp_path, fmu_dir, capsys):
 
 def test_mat_and_csv_writers_hold_the_same_values(fmus, tmp_path):
     """Both writers from one result: read back, the same numbers, bit for bit."""
-    from pmlm_model.cosim.master import run_scenario
-    from pmlm_model.cosim.outputs import write_csv, write_mat
-    from pmlm_model.cosim.scenario import load_scenario, resolve_scenario
+    from pmlm_model.cosim.output.run_files import write_csv, write_mat
+    from pmlm_model.cosim.run.master import run_scenario
+    from pmlm_model.cosim.scenario.scenario_file import load_scenario, resolve_scenario
 
     sc = load_scenario(resolve_scenario("quickstart")).with_overrides(stop=0.05)
     res = run_scenario(sc, fmus, progress=False)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from pmlm_model.cli import main
-from pmlm_model.cosim.inputs import value_at
-from pmlm_model.cosim.outputs import read_csv
+from pmlm_model.cosim.engine.inputs import value_at
+from pmlm_model.cosim.output.run_files import read_csv
 
 PLANT_ONLY = """\
 [scenario]
@@ -152,7 +152,7 @@ class _Var:
 
 
 class _Slave:
-    """Just enough of cosim.fmi.Slave for the Feeder: what it sets, and when."""
+    """Just enough of cosim.fmi.cs_instance.Slave for the Feeder: what it sets, and when."""
 
     def __init__(self):
         self.vars = {"u": _Var(1, "Real", "continuous"), "d": _Var(2, "Real", "discrete"),
@@ -183,7 +183,7 @@ def test_the_feeder_interpolates_continuous_inputs_and_holds_the_others():
     Integer and Boolean held at the last row at or before t (their variability/type)."""
     from types import SimpleNamespace
 
-    from pmlm_model.cosim.inputs import Feeder, InputFile, InputSignal
+    from pmlm_model.cosim.engine.inputs import Feeder, InputFile, InputSignal
 
     slave = _Slave()
     steps = []

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 from pmlm_model.cli import main
-from pmlm_model.cosim.reference import closed_loop
-from pmlm_model.cosim.scenario import ScenarioError, load_scenario
+from pmlm_model.cosim.run.reference_run import closed_loop
+from pmlm_model.cosim.scenario.scenario_file import ScenarioError, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from pmlm_model.cli import main
-from pmlm_model.cosim.textfile import MAX_BYTES
+from pmlm_model.cosim.scenario.bounded_read import MAX_BYTES
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -22,7 +22,7 @@ from pmlm_model.campaign.spec import scenario_differences
 from pmlm_model.campaign.stats import lower_bound, proportion, upper_bound
 from pmlm_model.cli import main
 from pmlm_model.core import Trajectory
-from pmlm_model.cosim.scenario import load_scenario
+from pmlm_model.cosim.scenario.scenario_file import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
@@ -291,7 +291,7 @@ def test_page_worst_samples_replay_to_their_rows(tag, recorded, fmus, tmp_path) 
     numerics fails here, a last-bit difference between machines does not)."""
     from pmlm_model.campaign.replay import replay
     from pmlm_model.campaign.spec import campaign_scenario, load_versus, versus_path
-    from pmlm_model.cosim.scenario import resolve_scenario
+    from pmlm_model.cosim.scenario.scenario_file import resolve_scenario
 
     assert recorded["differs_from_campaign_row"] == []
     a, b = PAIRS[tag]

@@ -1,4 +1,4 @@
-"""FMU files unpacked once per process (pmlm_model/cosim/unpacked.py): reused while the
+"""FMU files unpacked once per process (pmlm_model/cosim/fmi/unpacked.py): reused while the
 file is the same, unpacked anew when it changes, removed at exit, orphans of dead
 processes swept, and runs in one process load each binary once."""
 
@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from pmlm_model.cosim import unpacked
-from pmlm_model.cosim.master import run_scenario
-from pmlm_model.cosim.scenario import load_scenario, resolve_scenario
+from pmlm_model.cosim.fmi import unpacked
+from pmlm_model.cosim.run.master import run_scenario
+from pmlm_model.cosim.scenario.scenario_file import load_scenario, resolve_scenario
 from pmlm_model.fmus.builder import ensure_fmus
 
 
@@ -66,7 +66,7 @@ def test_the_folder_goes_at_exit_and_orphans_are_swept(tmp_path: Path) -> None:
     fmu = ensure_fmus()["Trajectory"]
     code = textwrap.dedent(f"""
         import os, sys
-        from pmlm_model.cosim import unpacked
+        from pmlm_model.cosim.fmi import unpacked
         d = unpacked.unpacked({str(fmu)!r})
         print(d, flush=True)
         if sys.argv[1] == "die":

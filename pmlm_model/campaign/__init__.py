@@ -36,7 +36,7 @@ sample in the table's order: sample i is the same whatever the number of samples
 workers.
 """
 
-from .outputs import campaign_summary, rank_correlations
+from .campaign_files import campaign_summary, rank_correlations
 from .runs import parse_grid, run_campaign, run_sweep
 from .spec import CampaignSpec, Vary, draw_samples, load_campaign, parse_campaign
 from .tasks import RESULT_KEYS, execute, run_one

@@ -53,7 +53,7 @@ def _commit(root: Path) -> dict[str, Any]:
 
 
 def _row_of(sc: Any, res: Any) -> dict[str, Any]:
-    from .outputs import _json
+    from .campaign_files import _json
     from .tasks import result_row
 
     row = result_row(sc, res)
@@ -80,7 +80,7 @@ def _replay_worst(spec: Any, seed: int, fmus: dict[str, Path], work: Path, tag: 
     """Each controller's worst sample replayed alone (``pmlm campaign --replay``) into
     its own folder beside the campaign's (``work/TAG-replay-NAME-I``): its row and the
     columns (but wall_s) where it differs from the campaign's row."""
-    from .outputs import _json
+    from .campaign_files import _json
     from .replay import replay
 
     out = []
@@ -103,7 +103,7 @@ def _replay_worst(spec: Any, seed: int, fmus: dict[str, Path], work: Path, tag: 
 def _plant_integrator(sc: Any) -> dict[str, Any]:
     """The plant FMU's integrator settings in ``sc`` (its parameters, else the defaults)."""
     from ..core import RODAS3
-    from ..cosim.catalog import PLANT
+    from ..cosim.scenario.fmu_types import PLANT
     from ..interfaces import variables
 
     given = sc.fmus[sc.instance_of(PLANT)].parameters
@@ -154,8 +154,8 @@ def collect(docs: Path, work: Path, samples: dict[str, int], workers: int = 2,
             scheduler: str | None = None, fmu_dir: str | None = None, progress: bool = False,
             log: Any = print) -> dict[str, Any]:
     """Run everything the page shows; figures go to docs/figures/. Returns the data.
-    The campaigns' folders ``work/TAG`` are claimed before anything runs (folder.py)."""
-    from ..cosim.folder import OutputFolder
+    The campaigns' folders ``work/TAG`` are claimed before anything runs (output_folder.py)."""
+    from ..cosim.output.output_folder import OutputFolder
 
     folders: dict[str, OutputFolder] = {}
     try:
@@ -174,11 +174,11 @@ def _collect(docs: Path, work: Path, samples: dict[str, int], workers: int,
              folders: dict[str, Any]) -> dict[str, Any]:
     from .. import __version__
     from ..core import ControllerParams, Trajectory
-    from ..cosim.catalog import CONTROLLER, TRAJECTORY
-    from ..cosim.master import run_scenario
-    from ..cosim.reference import run_reference
-    from ..cosim.results import versions
-    from ..cosim.scenario import load_scenario, resolve_scenario
+    from ..cosim.engine.results import versions
+    from ..cosim.run.master import run_scenario
+    from ..cosim.run.reference_run import run_reference
+    from ..cosim.scenario.fmu_types import CONTROLLER, TRAJECTORY
+    from ..cosim.scenario.scenario_file import load_scenario, resolve_scenario
     from ..fmus.builder import ensure_fmus
     from .spec import campaign_scenario, load_campaign, load_versus, versus_path
     from .versus import run_versus

@@ -538,7 +538,7 @@ replays a sample of a small campaign and compares every column but `wall_s`.
 
 ## The `[campaign]` table
 
-`pmlm_model/cosim/scenario.py` accepts a `[campaign]` table and ignores it (`pmlm run`
+`pmlm_model/cosim/scenario/scenario_file.py` accepts a `[campaign]` table and ignores it (`pmlm run`
 behaves as before). `pmlm_model/campaign/spec.py` (`load_campaign`, `parse_campaign`)
 reads it from the raw TOML and validates it against the scenario. Each error names
 the key, as the scenario parser's errors do.

@@ -13,9 +13,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ..cosim.folder import OutputFolder
-from ..cosim.scenario import Scenario
-from .outputs import _json
+from ..cosim.output.output_folder import OutputFolder
+from ..cosim.scenario.scenario_file import Scenario
+from .campaign_files import _json
 from .spec import CampaignSpec, deviations, draw_sample, flatten, to_sets
 from .tasks import result_row
 
@@ -23,10 +23,10 @@ from .tasks import result_row
 def replay(sc: Scenario, spec: CampaignSpec, seed: int, index: int, fmus: dict[str, Path],
            out: Path | OutputFolder, plots: bool = True) -> tuple[dict[str, Any], Any]:
     """Run sample ``index`` of ``sc`` (already windowed by ``campaign_scenario``);
-    write its results into ``out`` (a folder of pmlm's own, replaced whole: folder.py);
+    write its results into ``out`` (a folder of pmlm's own, replaced whole: output_folder.py);
     (the campaign row, the RunResult)."""
-    from ..cosim.master import run_scenario
-    from ..cosim.outputs import write_outputs
+    from ..cosim.output.run_files import write_outputs
+    from ..cosim.run.master import run_scenario
 
     if not isinstance(out, OutputFolder):
         with OutputFolder(out) as folder:

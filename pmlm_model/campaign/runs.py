@@ -13,14 +13,14 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from ..cosim.budget import check_rows
-from ..cosim.combinations import CombinationError
 from ..cosim.errors import ScenarioError
-from ..cosim.folder import OutputFolder
-from ..cosim.scenario import Scenario
-from ..cosim.textfile import read_text
+from ..cosim.output.output_folder import OutputFolder
+from ..cosim.scenario.bounded_read import read_text
+from ..cosim.scenario.load_checks import CombinationError
+from ..cosim.scenario.memory_budget import check_rows
+from ..cosim.scenario.scenario_file import Scenario
+from .campaign_files import _json, campaign_summary, plot_campaign, plot_sweep, write_table
 from .journal import SampleJournal
-from .outputs import _json, campaign_summary, plot_campaign, plot_sweep, write_table
 from .spec import (
     CampaignSpec,
     deviations,
@@ -217,7 +217,7 @@ def run_sweep(sc: Scenario, grid: dict[str, list[float]], fmus: dict[str, Path],
               settle: float | None = None, plots: bool = True) -> dict[str, Any]:
     """Run every grid point (without the reference comparison), write sweep.csv,
     sweep.json and the plot into ``out`` (a pmlm output folder, claimed before the run and
-    replaced whole: folder.py); returns sweep.json's content."""
+    replaced whole: output_folder.py); returns sweep.json's content."""
     sc = replace(sc, checks=replace(sc.checks, max_dy=None))
     points = sweep_points(sc, grid)
     folder, own = output_folder(out)

@@ -10,10 +10,10 @@ from typing import Any
 
 import numpy as np
 
-from ..cosim.algorithms import check_name
-from ..cosim.catalog import CONTROLLER, DISTURBANCE, FMU_TYPES, PLANT, TRAJECTORY
-from ..cosim.scenario import Scenario, ScenarioError, load_scenario
-from ..cosim.validate import integer, number
+from ..cosim.algorithms.registry import check_name
+from ..cosim.scenario.fmu_types import CONTROLLER, DISTURBANCE, FMU_TYPES, PLANT, TRAJECTORY
+from ..cosim.scenario.scenario_file import Scenario, ScenarioError, load_scenario
+from ..cosim.scenario.value_checks import integer, number
 
 DISTRIBUTIONS = ("uniform", "percent", "offset")
 
@@ -115,7 +115,7 @@ def parse_campaign(table: Any, sc: Scenario, src: str) -> CampaignSpec:
 
 def load_campaign(path: str | Path) -> tuple[Scenario, CampaignSpec]:
     """The scenario of ``path`` and its validated ``[campaign]`` table."""
-    from ..cosim.textfile import read_toml
+    from ..cosim.scenario.bounded_read import read_toml
 
     sc = load_scenario(path)
     data = read_toml(path, str(path))
@@ -128,7 +128,7 @@ def versus_path(primary: str | Path, name: str) -> Path:
     """The scenario ``name`` of a ``versus`` key or option: a path (relative to the
     primary scenario's folder if it exists there), else a name looked up first in
     that folder, then as ``pmlm run`` does (ScenarioError if found nowhere)."""
-    from ..cosim.scenario import resolve_scenario
+    from ..cosim.scenario.scenario_file import resolve_scenario
 
     p = Path(name)
     here = Path(primary).parent / (p if p.suffix == ".toml" else f"{name}.toml")
@@ -163,7 +163,7 @@ def load_versus(primary: Scenario, spec: CampaignSpec, path: str | Path,
 def check_sample(sc: Scenario, sample: dict[str, Any]) -> None:
     """The keys and value types of a sample, as ``with_overrides`` checks them
     (ScenarioError); values the core cannot run together are that sample's failed row."""
-    from ..cosim.combinations import CombinationError
+    from ..cosim.scenario.load_checks import CombinationError
 
     try:
         sc.with_overrides(to_sets(sample))

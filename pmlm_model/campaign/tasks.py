@@ -19,7 +19,7 @@ finished by then were handed over (``--resume`` continues).
 ``stream`` hands each row to its caller as the sample finishes (the campaign
 appends it to samples.csv at once) and keeps only a few tasks in flight, so the
 number of samples costs no memory up front. A stop request (SIGINT/SIGTERM:
-``cosim.interrupt.REQUESTED``) is seen within a fraction of a second: no new
+``cosim.engine.interrupt.REQUESTED``) is seen within a fraction of a second: no new
 task starts, the tasks still running are cancelled (on a local cluster Ctrl-C
 also reaches the worker processes) and are not reported, as they did not finish.
 """
@@ -43,10 +43,10 @@ from typing import Any
 import numpy as np
 
 from ..analysis.metrics import ultimate_error
-from ..cosim.catalog import CONTROLLER
+from ..cosim.engine.interrupt import REQUESTED
 from ..cosim.errors import ScenarioError
-from ..cosim.interrupt import REQUESTED
-from ..cosim.scenario import Scenario
+from ..cosim.scenario.fmu_types import CONTROLLER
+from ..cosim.scenario.scenario_file import Scenario
 
 #: Seconds between looks at the stop request while waiting for Dask tasks.
 POLL_S = 0.2
@@ -132,7 +132,7 @@ def run_one(sets: list[str], sc: Scenario, fmus: dict[str, str] | FmuBundle,
     wall = time.perf_counter()
     row = _failed_row("")
     try:
-        from ..cosim.master import run_scenario
+        from ..cosim.run.master import run_scenario
 
         s = sc.with_overrides(sets)
         paths = fmus.paths() if isinstance(fmus, FmuBundle) else {
@@ -184,7 +184,7 @@ def _show_progress(quiet: bool) -> bool:
 def _worker_version() -> str:
     """pmlm-model's version on a worker, after importing what every task imports."""
     from .. import __version__
-    from ..cosim import master  # noqa: F401 - fmpy, numpy...: a missing one is named
+    from ..cosim.run import master  # noqa: F401 - fmpy, numpy...: a missing one is named
 
     return __version__
 

@@ -23,9 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from ..cosim.folder import OutputFolder
-from ..cosim.scenario import Scenario, ScenarioError
-from .outputs import _json, _pyplot, most_influential, write_table
+from ..cosim.output.output_folder import OutputFolder
+from ..cosim.scenario.scenario_file import Scenario, ScenarioError
+from .campaign_files import _json, _pyplot, most_influential, write_table
 from .runs import CAMPAIGN_FILES, output_folder, run_drawn, write_json
 from .spec import CampaignSpec, draw_samples, scenario_differences, versus_path
 from .stats import common_edges, histogram
@@ -44,7 +44,7 @@ def twin_scenario(primary: Scenario, name: str) -> Scenario:
     """The scenario ``name`` that ``pmlm run`` runs beside ``primary`` and overlays in its
     figures: a path or a name, looked up next to the primary's file first
     (``spec.versus_path``, as a campaign's versus). ScenarioError if it is the primary."""
-    from ..cosim.scenario import load_scenario
+    from ..cosim.scenario.scenario_file import load_scenario
 
     path = versus_path(primary.source, name)
     if Path(path).resolve() == Path(primary.source).resolve():

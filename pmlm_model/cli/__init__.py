@@ -72,7 +72,7 @@ def _on_signal(signum: int, frame: object) -> None:
     with 130: a KeyboardInterrupt could land inside an FMU's Python code or a ctypes
     callback, which swallow or print it. What is on disk stays whole: results are
     renamed into place whole, campaign rows are single appends."""
-    from ..cosim.interrupt import REQUESTED
+    from ..cosim.engine.interrupt import REQUESTED
 
     if REQUESTED.is_set():
         if not _EXIT_AT_ONCE:
@@ -153,7 +153,7 @@ def _stdout_error(exc: OSError) -> int:
 
 def _too_long(exc: OSError) -> int:
     """A path the user gave (or one made from it) longer than the system allows."""
-    from ..cosim.folder import shorten, system_limits
+    from ..cosim.output.output_folder import shorten, system_limits
 
     path = exc.filename or ""
     name_max, path_max = system_limits(path or ".")
@@ -169,8 +169,8 @@ def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
     for an unexpected error). ``exiting``: the process exits with the returned code, so
     SIGINT/SIGTERM are ignored from the end of the command on (a late second signal can
     then neither kill it nor change the code) instead of handed back to the caller."""
+    from ..cosim.engine.interrupt import REQUESTED
     from ..cosim.errors import ScenarioError
-    from ..cosim.interrupt import REQUESTED
 
     parser = make_parser()
     try:
@@ -223,7 +223,7 @@ def _unexpected(exc: Exception, debug: bool) -> int:
     """One line for an error pmlm did not expect (exit 1); ``--debug``: the traceback."""
     if debug:
         raise exc
-    from ..cosim.unpacked import UnpackError
+    from ..cosim.fmi.unpacked import UnpackError
     from ..fmus.builder import BuildError
     from ..fmus.cache import CacheWriteError, UntrustedFolderError
 

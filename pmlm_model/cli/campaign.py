@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..cosim.budget import check_rows
 from ..cosim.errors import ScenarioError
-from ..cosim.folder import OutputFolder
+from ..cosim.output.output_folder import OutputFolder
+from ..cosim.scenario.memory_budget import check_rows
 from .common import (
     EXIT_FAIL,
     EXIT_OK,
@@ -63,7 +63,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         load_versus,
         versus_path,
     )
-    from ..cosim.scenario import resolve_scenario
+    from ..cosim.scenario.scenario_file import resolve_scenario
 
     folder, record = None, None
     try:
@@ -334,7 +334,7 @@ def _versus(args, sc, vs, spec, n: int, seed: int, fmus, out: Path, folder) -> i
 
 def _replay(args, sc, vs, spec, seed: int, fmus, out: Path) -> int:
     from ..campaign.replay import replay, row_line, row_window
-    from ..cosim.folder import OutputFolder, OutputWriteError
+    from ..cosim.output.output_folder import OutputFolder, OutputWriteError
 
     ok = True
     sides = [sc] + ([vs] if vs is not None else [])
@@ -366,7 +366,7 @@ def _replay(args, sc, vs, spec, seed: int, fmus, out: Path) -> int:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """Exit 0 if every grid point passed, 1 otherwise, 2 on bad input."""
     from ..campaign.runs import parse_grid, run_sweep, sweep_points
-    from ..cosim.scenario import load_scenario, resolve_scenario
+    from ..cosim.scenario.scenario_file import load_scenario, resolve_scenario
 
     try:
         sc = _overridden(load_scenario(resolve_scenario(args.scenario)), args)
@@ -379,7 +379,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         return bad_input(exc)
     from ..campaign.tasks import ClusterError
-    from ..cosim.folder import OutputWriteError
+    from ..cosim.output.output_folder import OutputWriteError
 
     try:
         data = run_sweep(sc, grid, fmus, folder, args.workers, args.scheduler,

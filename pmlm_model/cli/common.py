@@ -14,17 +14,17 @@ import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from ..cosim.algorithms import ALGORITHM_NAMES, check_experiment, check_name
-from ..cosim.budget import DEFAULT_MAX_MEMORY
+from ..cosim.algorithms.registry import ALGORITHM_NAMES, check_experiment, check_name
 from ..cosim.errors import ScenarioError
-from ..cosim.folder import (
+from ..cosim.output.output_folder import (
     DEEPEST_FILE,
     TEMP_NAME_EXTRA,
     OutputFolder,
     file_name,
     length_problem,
 )
-from ..cosim.scenario import Scenario, load_scenario, resolve_scenario
+from ..cosim.scenario.memory_budget import DEFAULT_MAX_MEMORY
+from ..cosim.scenario.scenario_file import Scenario, load_scenario, resolve_scenario
 
 EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2
 #: The reader of the output left (a closed pipe): 128 + SIGPIPE, as a shell reports a
@@ -161,7 +161,7 @@ def claim_folders(stack: contextlib.ExitStack, targets: Sequence[tuple[str, Path
                   option: str, force: bool) -> list[OutputFolder]:
     """Lock and check the output folder of each (scenario source, folder) before anything
     runs: two scenarios that would write one folder are refused (ScenarioError), so are a
-    folder another pmlm process is writing and one that is not pmlm output (folder.py).
+    folder another pmlm process is writing and one that is not pmlm output (output_folder.py).
     The locks are released when ``stack`` closes."""
     seen: dict[str, str] = {}
     for source, target in targets:

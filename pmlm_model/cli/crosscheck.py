@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..cosim.errors import ScenarioError
-from ..cosim.folder import OutputWriteError
+from ..cosim.output.output_folder import OutputWriteError
 from .common import (
     EXIT_FAIL,
     EXIT_OK,
@@ -19,7 +19,7 @@ from .common import (
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from ..cosim.progress import Ticks
+    from ..cosim.engine.progress import Ticks
     from ..verification.crosscheck import CrossCheckError, export_crosscheck
     from ..verification.verify import is_our_junit
 

@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 from ..cosim.errors import ScenarioError
-from ..cosim.folder import replace_file
+from ..cosim.output.output_folder import replace_file
 from .common import (
     EXIT_FAIL,
     EXIT_OK,
@@ -36,8 +36,8 @@ def _is_guarantee_json(path: Path) -> bool:
 
 
 def _cmd_guarantee(args: argparse.Namespace) -> int:
-    from ..cosim.master import run_scenario
-    from ..cosim.reference import run_reference
+    from ..cosim.run.master import run_scenario
+    from ..cosim.run.reference_run import run_reference
     from ..verification.guarantee import check_applicable, guarantee_report
 
     try:

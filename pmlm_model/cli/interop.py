@@ -66,7 +66,7 @@ def _cmd_interop(args: argparse.Namespace) -> int:
         sc = load_one(args)
         if args.keep:
             writable_dir(args.keep, "--keep")
-        from ..cosim.progress import Ticks
+        from ..cosim.engine.progress import Ticks
 
         with Ticks(2 + len(args.importers), f"{sc.name}: masters", "run", args.quiet) as tick:
             series, pairs = interop(sc, fmu_paths(args), args.keep, tick, args.importers)

@@ -9,7 +9,7 @@ from .common import EXIT_OK
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from ..cosim.progress import shown
+    from ..cosim.engine.progress import shown
     from ..verification.report import write_report
 
     md = write_report(Path(args.docs), Path(args.work),
@@ -21,7 +21,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 def _cmd_stability(args: argparse.Namespace) -> int:
     from ..analysis import stability
-    from ..cosim.progress import Ticks
+    from ..cosim.engine.progress import Ticks
 
     with Ticks(stability.study_cases(stability.GAPS), "stability", "case", args.quiet) as tick:
         text = stability.study_markdown(stability.GAPS, tick)

@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 from ..cosim.errors import ScenarioError
-from ..cosim.folder import OutputWriteError
+from ..cosim.output.output_folder import OutputWriteError
 from .common import (
     EXIT_FAIL,
     EXIT_OK,
@@ -73,9 +73,9 @@ def _bound(sc, res, plots: bool):
 
 
 def _run_locked(args: argparse.Namespace, plots: bool, stack: contextlib.ExitStack) -> int:
-    from ..cosim.checked import run_checked
-    from ..cosim.outputs import write_result
-    from ..cosim.results import message_lines, verdict_line
+    from ..cosim.engine.results import message_lines, verdict_line
+    from ..cosim.output.run_files import write_result
+    from ..cosim.run.checked_run import run_checked
     from ..fmus.builder import ensure_fmus
 
     try:
@@ -142,7 +142,7 @@ def _input_files(args: argparse.Namespace, scenarios: list) -> list:
     None for each."""
     if not args.input:
         return [None] * len(scenarios)
-    from ..cosim.inputs import bind_inputs, read_input_csv
+    from ..cosim.engine.inputs import bind_inputs, read_input_csv
 
     table = read_input_csv(args.input)
     return [bind_inputs(table, sc) for sc in scenarios]
@@ -177,9 +177,9 @@ def _cmd_reference(args: argparse.Namespace) -> int:
 
 
 def _reference(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
-    from ..cosim.outputs import write_result
-    from ..cosim.reference import run_reference
-    from ..cosim.results import verdict_line
+    from ..cosim.engine.results import verdict_line
+    from ..cosim.output.run_files import write_result
+    from ..cosim.run.reference_run import run_reference
 
     table = not args.scenarios
     if table:
@@ -224,9 +224,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     import numpy as np
 
-    from ..cosim.checked import compare
-    from ..cosim.outputs import write_outputs
-    from ..cosim.plots import plot_compare
+    from ..cosim.output.plots import plot_compare
+    from ..cosim.output.run_files import write_outputs
+    from ..cosim.run.checked_run import compare
 
     try:
         sc = load_one(args)

@@ -1,7 +1,7 @@
 """``pmlm list`` and ``pmlm scenario show``: the scenarios a bare name reaches.
 
 A name is looked up in ./scenarios of the current directory first, then among the
-scenarios bundled with the package (pmlm_model.cosim.scenario.resolve_scenario).
+scenarios bundled with the package (pmlm_model.cosim.scenario.scenario_file.resolve_scenario).
 """
 
 from __future__ import annotations
@@ -11,10 +11,15 @@ import sys
 from pathlib import Path
 
 from ..bundled import scenarios_dir
-from ..cosim.algorithms import check_experiment
+from ..cosim.algorithms.registry import check_experiment
 from ..cosim.errors import ScenarioError
-from ..cosim.scenario import available_scenarios, find_scenarios, load_scenario, resolve_scenario
-from ..cosim.textfile import read_text
+from ..cosim.scenario.bounded_read import read_text
+from ..cosim.scenario.scenario_file import (
+    available_scenarios,
+    find_scenarios,
+    load_scenario,
+    resolve_scenario,
+)
 from .common import EXIT_OK, GuardedStdout, bad_input
 
 

@@ -13,7 +13,7 @@ OPTIONS = {"ref": "--ref", "inputs": "--in", "opt": "--opt"}
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
-    from ..cosim.progress import Ticks
+    from ..cosim.engine.progress import Ticks
     from ..verification.verify import VerifyError, find_models, is_our_junit, render, verify
 
     if args.junit:

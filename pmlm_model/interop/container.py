@@ -28,7 +28,7 @@ import tempfile
 import uuid
 from pathlib import Path
 
-from ..cosim.scenario import Scenario
+from ..cosim.scenario.scenario_file import Scenario
 
 
 def _start_literal(vtype: str, value) -> str:
@@ -161,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m pmlm_model.interop.container SCENARIO [-o FILE.fmu]``."""
     import argparse
 
-    from ..cosim.scenario import load_scenario, resolve_scenario
+    from ..cosim.scenario.scenario_file import load_scenario, resolve_scenario
 
     ap = argparse.ArgumentParser(prog="python -m pmlm_model.interop.container",
                                  description="build the closed-loop container FMU of a scenario")

@@ -1,6 +1,6 @@
 """One scenario, our master and three SSP importers, the same fixed step (``pmlm interop``).
 
-- ours: ``pmlm_model.cosim.master`` in Jacobi mode (and Gauss-Seidel for reference),
+- ours: ``pmlm_model.cosim.run.master`` in Jacobi mode (and Gauss-Seidel for reference),
   recording every communication point;
 - libcosim: ``CosimExecution.from_ssp_file`` on the export for it, fixed step. Its
   fixed-step algorithm is Jacobi: every slave steps from t to t+h on the inputs
@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from ..cosim.folder import file_name
-from ..cosim.scenario import Scenario
+from ..cosim.output.output_folder import file_name
+from ..cosim.scenario.scenario_file import Scenario
 from .ssp import ImporterError, cannot_run, export_ssp, unreadable
 
 #: What fmpy 0.3's ``simulate_ssp`` does not do, and what the adapter here does instead.
@@ -87,7 +87,7 @@ def _check_fixed(sc: Scenario) -> None:
 
 def run_ours(sc: Scenario, fmu_paths: dict[str, Path], algorithm: str = "jacobi") -> Series:
     """Our master at every communication point."""
-    from ..cosim.master import run_scenario
+    from ..cosim.run.master import run_scenario
 
     ex = replace(sc.experiment, algorithm=algorithm, output_interval=sc.experiment.step)
     res = run_scenario(replace(sc, experiment=ex), fmu_paths, progress=False)

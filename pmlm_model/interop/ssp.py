@@ -25,8 +25,8 @@ from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree as ET
 
-from ..cosim.folder import replace_file
-from ..cosim.scenario import Scenario
+from ..cosim.output.output_folder import replace_file
+from ..cosim.scenario.scenario_file import Scenario
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",

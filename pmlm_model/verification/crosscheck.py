@@ -54,7 +54,7 @@ import numpy as np
 
 from .. import __version__, core
 from ..analysis.sampled import LoopFailure, PlantNumerics, zoh_loop
-from ..cosim.scenario import Scenario, load_scenario, resolve_scenario
+from ..cosim.scenario.scenario_file import Scenario, load_scenario, resolve_scenario
 
 __all__ = [
     "CONTAINER_VARIABLES",
@@ -368,7 +368,7 @@ def coupling_error(sc: Scenario, t: np.ndarray, continuous: dict[str, np.ndarray
     """
     from fmpy.cross_check import validate_signal
 
-    from ..cosim.reference import closed_loop
+    from ..cosim.run.reference_run import closed_loop
 
     loop = closed_loop(sc)
     p, dist = loop.plant, loop.disturbance
@@ -408,8 +408,8 @@ def coupling_error(sc: Scenario, t: np.ndarray, continuous: dict[str, np.ndarray
 def container_case(fmu: Path, sc: Scenario) -> Case:
     """The container FMU of ``sc``: the monolithic continuous closed loop as reference."""
     from ..analysis import monolithic
-    from ..cosim.catalog import FMU_TYPES
-    from ..cosim.reference import closed_loop
+    from ..cosim.run.reference_run import closed_loop
+    from ..cosim.scenario.fmu_types import FMU_TYPES
 
     ex = sc.experiment
     step = ex.step
@@ -552,7 +552,7 @@ def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
     closed loop of the container FMU (a name, a path or a Scenario; it must be stable
     at its fixed step, else CrossCheckError). Returns the model directories.
 
-    Each model directory is a pmlm output folder (cosim/folder.py): claimed (locked,
+    Each model directory is a pmlm output folder (cosim/output/output_folder.py): claimed (locked,
     ForeignOutput if it holds a file of someone else's, unless ``force``) before any
     work, and replaced whole only after every case was computed; so a failing export
     leaves an earlier one as it was.
@@ -568,7 +568,7 @@ def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
     import contextlib
     import tempfile
 
-    from ..cosim.folder import OutputFolder, file_name
+    from ..cosim.output.output_folder import OutputFolder, file_name
     from ..fmus.builder import ensure_fmus
     from ..interop.container import build_container
 

@@ -27,8 +27,8 @@ from ..core.controller import damping, inertia
 
 if TYPE_CHECKING:
     from ..analysis.monolithic import ClosedLoop
-    from ..cosim.results import RunResult
-    from ..cosim.scenario import Scenario
+    from ..cosim.engine.results import RunResult
+    from ..cosim.scenario.scenario_file import Scenario
 
 #: d_bar = ULTIMATE_FACTOR * d_ (eq 42 asks d_bar > d_; T of eq 43 -> inf as d_bar -> d_).
 ULTIMATE_FACTOR = 1.1
@@ -311,7 +311,7 @@ def invariant_region(
 # --- a run against the guarantee ----------------------------------------------------------
 
 def _columns(sc: Scenario) -> dict[str, str | None]:
-    from ..cosim.catalog import CONTROLLER, DISTURBANCE, PLANT, TRAJECTORY
+    from ..cosim.scenario.fmu_types import CONTROLLER, DISTURBANCE, PLANT, TRAJECTORY
 
     names = {k: sc.instance_of(t) for k, t in (("plant", PLANT), ("ctrl", CONTROLLER),
                                                 ("traj", TRAJECTORY), ("dist", DISTURBANCE))}
@@ -319,7 +319,7 @@ def _columns(sc: Scenario) -> dict[str, str | None]:
 
 
 def _loop(sc: Scenario) -> ClosedLoop:
-    from ..cosim.reference import closed_loop
+    from ..cosim.run.reference_run import closed_loop
 
     return closed_loop(sc)
 
@@ -328,8 +328,8 @@ def check_applicable(sc: Scenario) -> None:
     """ScenarioError, before anything runs, for a scenario the proof cannot take: the
     standard loop (one plant, controller, trajectory) and gamma > 0 (eq 38-43 divide
     by it)."""
-    from ..cosim.catalog import CONTROLLER
     from ..cosim.errors import ScenarioError
+    from ..cosim.scenario.fmu_types import CONTROLLER
 
     gamma = _loop(sc).controller.gamma
     if not gamma > 0.0:
@@ -732,7 +732,7 @@ def guarantee_report(sc: Scenario, result: RunResult) -> tuple[str, dict[str, An
 # --- the bound in a run's error figure ----------------------------------------------------
 
 def plot_bound(sc: Scenario, result: RunResult) -> dict[str, Any]:
-    """The guarantee's ultimate bound in y along a run, for its error.png (cosim/plots.py).
+    """The guarantee's ultimate bound in y along a run, for its error.png (cosim/output/plots.py).
 
     d_bar of eq (42) mapped through eq (10) at each x_ref, from t0 + T(d_bar, r) (eq 43) on.
     It is drawn ("drawn": True, with "time", "bound_y" in m and the legend "label") only
@@ -742,8 +742,8 @@ def plot_bound(sc: Scenario, result: RunResult) -> dict[str, Any]:
     "verdict" is ``pmlm guarantee``'s (holds / vacuous / assumption fails): drawn or not,
     the bound is the proof's only if its assumptions hold.
     """
-    from ..cosim.catalog import CONTROLLER
     from ..cosim.errors import ScenarioError
+    from ..cosim.scenario.fmu_types import CONTROLLER
 
     if not result.completed:
         return {"drawn": False, "reason": "the run stopped early"}

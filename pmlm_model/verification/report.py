@@ -78,7 +78,7 @@ EXPLAIN = {
 def _steady_windows(sc: Any) -> tuple[tuple[float, float], tuple[float, float] | None]:
     """(steady window, disturbed window): after 2 s up to the first push, and after it."""
     from ..core.disturbance import parse_times
-    from ..cosim.catalog import DISTURBANCE
+    from ..cosim.scenario.fmu_types import DISTURBANCE
 
     stop = sc.experiment.stop
     dist = sc.instance_of(DISTURBANCE)
@@ -97,10 +97,10 @@ def _window_maxe(t: np.ndarray, e: np.ndarray, w: tuple[float, float] | None) ->
 
 def case_folders(work: Path, compare_algorithms: bool = True) -> dict[str, Any]:
     """The result folder of every case the report runs (``NAME-ALGORITHM`` in ``work``),
-    claimed before anything runs (folder.py: a folder that is not pmlm output or that
+    claimed before anything runs (output_folder.py: a folder that is not pmlm output or that
     another pmlm process writes is refused, ScenarioError naming it). Release them."""
-    from ..cosim.folder import OutputFolder
-    from ..cosim.scenario import load_scenario, resolve_scenario
+    from ..cosim.output.output_folder import OutputFolder
+    from ..cosim.scenario.scenario_file import load_scenario, resolve_scenario
 
     names = [case_key(n, load_scenario(resolve_scenario(n)).experiment.algorithm)
              for names in PAIRS.values() for n in names]
@@ -120,7 +120,7 @@ def case_folders(work: Path, compare_algorithms: bool = True) -> dict[str, Any]:
 def case_key(name: str, algorithm: str) -> str:
     """The folder of a case below ``--work``: NAME-ALGORITHM as one path component
     (folder.file_name), so that a case stays inside ``--work`` whatever its name."""
-    from ..cosim.folder import file_name
+    from ..cosim.output.output_folder import file_name
 
     return file_name(f"{name}-{algorithm}")
 
@@ -132,11 +132,11 @@ def run_case(name: str, fmus: dict[str, Path], work: Path, algorithm: str | None
     Its files replace ``work/NAME-ALGORITHM`` whole (``folders``: those case_folders
     claimed; else it is claimed here). ``progress``: the co-simulation's step bar (on a
     terminal only, master.py)."""
-    from ..cosim.checked import run_checked
-    from ..cosim.folder import OutputFolder
-    from ..cosim.outputs import write_outputs
-    from ..cosim.reference import run_reference
-    from ..cosim.scenario import load_scenario, resolve_scenario
+    from ..cosim.output.output_folder import OutputFolder
+    from ..cosim.output.run_files import write_outputs
+    from ..cosim.run.checked_run import run_checked
+    from ..cosim.run.reference_run import run_reference
+    from ..cosim.scenario.scenario_file import load_scenario, resolve_scenario
 
     sc = load_scenario(resolve_scenario(name))
     if algorithm is not None:
@@ -178,7 +178,7 @@ def run_case(name: str, fmus: dict[str, Path], work: Path, algorithm: str | None
 
 def _figure(pair: str, runs: dict[str, Any], path: Path) -> None:
     """Position (with bounds), tracking error and voltage of a pair, like Fig. 3-6, 9-14."""
-    from ..cosim.plots import _pyplot
+    from ..cosim.output.plots import _pyplot
 
     plt = _pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(7.5, 7.5), sharex=True)
@@ -213,7 +213,7 @@ def collect(docs: Path, work: Path, compare_algorithms: bool = True,
             stability: bool = True, log: Any = print, progress: bool = False) -> dict[str, Any]:
     """Run everything the report shows; figures go to docs/figures/. Returns the data.
     Each case's folder in ``work`` is claimed before anything runs (case_folders).
-    ``progress``: a bar per co-simulation and for the stability study (cosim/progress.py)."""
+    ``progress``: a bar per co-simulation and for the stability study (cosim/engine/progress.py)."""
     folders = case_folders(work, compare_algorithms)
     try:
         return _collect(docs, work, compare_algorithms, stability, log, folders, progress)
@@ -225,7 +225,7 @@ def collect(docs: Path, work: Path, compare_algorithms: bool = True,
 def _collect(docs: Path, work: Path, compare_algorithms: bool, stability: bool, log: Any,
              folders: dict[str, Any], progress: bool = False) -> dict[str, Any]:
     from .. import __version__
-    from ..cosim.results import versions
+    from ..cosim.engine.results import versions
     from ..fmus.builder import ensure_fmus
 
     t0 = time.perf_counter()
@@ -255,7 +255,7 @@ def _collect(docs: Path, work: Path, compare_algorithms: bool, stability: bool, 
     study = None
     if stability:
         from ..analysis.stability import GAPS, study_cases, study_markdown
-        from ..cosim.progress import Ticks
+        from ..cosim.engine.progress import Ticks
 
         with Ticks(study_cases(GAPS), "stability study", "case", quiet=not progress) as tick:
             study = study_markdown(GAPS, tick)

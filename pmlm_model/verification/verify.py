@@ -25,7 +25,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from ..cosim.folder import replace_file
+from ..cosim.output.output_folder import replace_file
 
 __all__ = [
     "ModelResult",
