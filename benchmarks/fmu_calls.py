@@ -7,7 +7,7 @@ For each FMU folder given (default: the current build, pmlm_model.fmus.builder.e
 folders given are used as they are, never rebuilt) and, unless ``--no-pythonfmu``, a copy
 of it with pythonfmu 0.7.0's own linux64 binary in place of the shipped one (what the
 win64 FMUs run on), each FMU is initialised and called through the master's binding
-(pmlm_model/cosim/fmi/cs_instance.py ``Slave``: the raw fmi2 functions bound to the instance) with
+(cosim/fmi/cs_instance.py ``CSInstance``: the raw fmi2 functions bound to the instance) with
 preallocated ctypes buffers, as the coupling calls them:
 
 - ``setReal``: every input the standard loop connects (a new value each call);
@@ -54,9 +54,9 @@ class Calls:
     """One initialised instance, its raw functions and ctypes buffers."""
 
     def __init__(self, path: Path, name: str) -> None:
-        from pmlm_model.cosim.fmi.cs_instance import FmuLog, Slave
+        from pmlm_model.cosim.fmi.cs_instance import CSInstance, FmuLog
 
-        self.slave = Slave("bench", name, path, extract(str(path)), FmuLog())
+        self.slave = CSInstance("bench", name, path, extract(str(path)), FmuLog())
         self.slave.instantiate()
         self.slave.initialize(0.0, 1e9)
         vr = {n: v.valueReference for n, v in self.slave.vars.items()}

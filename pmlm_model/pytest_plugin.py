@@ -168,7 +168,7 @@ def _when(result, name: str) -> str:
     return "t unknown"
 
 
-class CheckFailed(Exception):
+class FailedCheckError(Exception):
     """A check of a scenario did not pass."""
 
 
@@ -180,7 +180,7 @@ class CheckItem(pytest.Item):
         result = self.parent.result()
         check = next((c for c in result.checks if c.name == self.name), None)
         if check is None:
-            raise CheckFailed(f"check {self.name} was not evaluated (run: "
+            raise FailedCheckError(f"check {self.name} was not evaluated (run: "
                               f"{result.error or 'completed'})")
         self.user_properties += [("value", _number(check.value)),
                                  ("limit", _number(check.limit))]
@@ -188,13 +188,13 @@ class CheckItem(pytest.Item):
             pytest.skip(f"{result.scenario.name}: check {check.name} not evaluated: the run "
                         f"stopped at t = {result.t_end:.6g} s ({result.error})")
         if not check.passed:
-            raise CheckFailed(
+            raise FailedCheckError(
                 f"{result.scenario.name}: check {check.name} failed: value "
                 f"{_number(check.value)}, limit {_number(check.limit)}, at "
                 f"{_when(result, check.name)} (requirement: {check.text})")
 
     def repr_failure(self, excinfo, style=None):
-        if isinstance(excinfo.value, CheckFailed):
+        if isinstance(excinfo.value, FailedCheckError):
             return str(excinfo.value)
         return super().repr_failure(excinfo, style)
 

@@ -1,4 +1,4 @@
-"""``Slave.bind``: an array call of the master's binding with its buffers fixed.
+"""``CSInstance.bind``: an array call of the master's binding with its buffers fixed.
 
 The bound call passes its converted arguments as they are: the same status and the same
 numbers as the call through fmpy's argtypes; buffers of the wrong type or a count beyond
@@ -13,14 +13,14 @@ import sys
 import pytest
 from fmpy import extract
 
-from pmlm_model.cosim.fmi.cs_instance import FmuLog, Slave
+from pmlm_model.cosim.fmi.cs_instance import CSInstance, FmuLog
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="the linux64 binary only")
 
 
 def _plant(fmus, tmp_path, name):
     path = fmus["PMLMPlant"]
-    s = Slave(name, "PMLMPlant", path, extract(str(path), str(tmp_path / name)), FmuLog())
+    s = CSInstance(name, "PMLMPlant", path, extract(str(path), str(tmp_path / name)), FmuLog())
     s.instantiate()
     s.initialize(0.0, 1.0)
     return s

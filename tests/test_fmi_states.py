@@ -16,7 +16,7 @@ import sys
 import pytest
 from fmpy import extract
 
-from pmlm_model.cosim.fmi.cs_instance import FmuLog, Slave
+from pmlm_model.cosim.fmi.cs_instance import CSInstance, FmuLog
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="the linux64 binary only")
 
@@ -29,7 +29,7 @@ class Plant:
     def __init__(self, fmus, tmp_path, name="plant"):
         path = fmus["PMLMPlant"]
         self.log = FmuLog()
-        self.s = Slave(name, "PMLMPlant", path, extract(str(path), str(tmp_path / name)),
+        self.s = CSInstance(name, "PMLMPlant", path, extract(str(path), str(tmp_path / name)),
                        self.log)
         self.s.instantiate()
         self.s.initialize(0.0, 1.0)

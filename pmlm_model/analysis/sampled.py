@@ -31,7 +31,7 @@ class PlantNumerics:
     tolerance: float = TOLERANCE_DEFAULT  #: RODAS3's relative tolerance
 
 
-class LoopFailure(PMLMError):
+class LoopError(PMLMError):
     """The zero-order-hold loop cannot go on at time ``t``; ``reason`` says why."""
 
     def __init__(self, t: float, reason: str) -> None:
@@ -48,7 +48,7 @@ def zoh_loop(
 
     Between two samples the plant advances by ``core.plant_step`` with v_k and
     F_ext(t_k) held and the numerics ``plant`` (the RODAS3 first sub-step carried
-    from step to step, as in the FMU). Raises LoopFailure (with the time) at the
+    from step to step, as in the FMU). Raises LoopError (with the time) at the
     first core error or non-finite state.
     """
     p, cp, traj, dist = loop.plant, loop.controller, loop.trajectory, loop.disturbance
@@ -66,11 +66,11 @@ def zoh_loop(
             s, h_next = plant_step(p, s, u.v, dist.force(t), h, plant.h_int,
                                    plant.integrator, plant.tolerance, h_next)
             if not (math.isfinite(s.y) and math.isfinite(s.y_dot)):
-                raise LoopFailure(t, f"the state is not finite (y = {s.y!r} m)")
-    except LoopFailure:
+                raise LoopError(t, f"the state is not finite (y = {s.y!r} m)")
+    except LoopError:
         raise
     except PMLMError as exc:
-        raise LoopFailure(t, str(exc)) from exc
+        raise LoopError(t, str(exc)) from exc
 
 
 @dataclass(frozen=True)
@@ -108,6 +108,6 @@ def run_sampled(
             v_peak = max(v_peak, abs(u.v))
             h_min = min(h_min, u.h_stable)
             maxe = max(maxe, abs(u.e))
-    except LoopFailure as exc:
+    except LoopError as exc:
         return SampledRun(False, exc.t, y_peak, v_peak, h_min, maxe, exc.reason)
     return SampledRun(True, t_start + n * h, y_peak, v_peak, h_min, maxe)

@@ -13,7 +13,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from ..cosim.errors import ScenarioError
+from ..cosim.errors import OptionError
 from ..cosim.output.output_folder import OutputFolder
 from ..cosim.scenario.bounded_read import read_text
 from ..cosim.scenario.load_checks import CombinationError
@@ -190,7 +190,7 @@ def parse_grid(items: list[str]) -> dict[str, list[float]]:
         except ValueError:
             values = []
         if not sep or "." not in key or not values:
-            raise ScenarioError("command line", f"--param {item}",
+            raise OptionError(f"--param {item}",
                                 "INSTANCE.PARAMETER=v1,v2,... (numbers)")
         grid[key.strip()] = values
     return grid
@@ -199,7 +199,7 @@ def parse_grid(items: list[str]) -> dict[str, list[float]]:
 def sweep_points(sc: Scenario, grid: dict[str, list[float]]) -> list[dict[str, float]]:
     """The grid's Cartesian product, its keys validated against ``sc`` (ScenarioError)."""
     if not grid:
-        raise ScenarioError("command line", "--param", "at least one INSTANCE.PARAMETER=...")
+        raise OptionError("--param", "at least one INSTANCE.PARAMETER=...")
     check_rows("command line", "--param", math.prod(len(v) for v in grid.values()),
                "sweep grid points", sc.experiment.max_memory)
     keys = list(grid)

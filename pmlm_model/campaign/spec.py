@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..cosim.algorithms.registry import check_name
+from ..cosim.errors import OptionError
 from ..cosim.scenario.fmu_types import CONTROLLER, DISTURBANCE, FMU_TYPES, PLANT, TRAJECTORY
 from ..cosim.scenario.scenario_file import Scenario, ScenarioError, load_scenario
 from ..cosim.scenario.value_checks import integer, number
@@ -252,7 +253,7 @@ def draw_sample(sc: Scenario, spec: CampaignSpec, seed: int, index: int) -> dict
     """Sample ``index`` alone, the same as ``draw_samples(sc, spec, n, seed)[index]``
     for every n > index."""
     if isinstance(index, bool) or not isinstance(index, int) or index < 0:
-        raise ScenarioError("command line", "--replay", "a sample index >= 0", index)
+        raise OptionError("--replay", "a sample index >= 0", index)
     return draw_samples(sc, spec, index + 1, seed)[index]
 
 

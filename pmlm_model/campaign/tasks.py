@@ -44,7 +44,7 @@ import numpy as np
 
 from ..analysis.metrics import ultimate_error
 from ..cosim.engine.interrupt import REQUESTED
-from ..cosim.errors import ScenarioError
+from ..cosim.errors import OptionError, ScenarioError
 from ..cosim.scenario.fmu_types import CONTROLLER
 from ..cosim.scenario.scenario_file import Scenario
 
@@ -219,7 +219,7 @@ def check_packages(client: Any, scheduler: str | None) -> None:
     if bad:
         w, exc = sorted(bad.items())[0]
         why = str(exc) if type(exc) is Exception else f"{type(exc).__name__}: {exc}"
-        raise ScenarioError("command line", f"--scheduler {scheduler}",
+        raise OptionError(f"--scheduler {scheduler}",
                             f"workers with pmlm-model {__version__} and its dependencies "
                             f"installed; worker {w} cannot import them: {why}")
     other = {w: v for w, v in versions.items() if v != __version__}
@@ -243,7 +243,7 @@ def connect(scheduler: str) -> Any:
         return Client(scheduler, timeout=CONNECT_S)
     except Exception as exc:  # OSError, TimeoutError, ValueError of a malformed address
         why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ScenarioError("command line", "--scheduler", "the address of a running dask "
+        raise OptionError("--scheduler", "the address of a running dask "
                             "scheduler (tcp://HOST:PORT)",
                             f"{scheduler} ({why[:200]})") from None
 

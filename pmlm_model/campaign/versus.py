@@ -23,8 +23,9 @@ from typing import Any
 
 import numpy as np
 
+from ..cosim.errors import OptionError
 from ..cosim.output.output_folder import OutputFolder
-from ..cosim.scenario.scenario_file import Scenario, ScenarioError
+from ..cosim.scenario.scenario_file import Scenario
 from .campaign_files import _json, _pyplot, most_influential, write_table
 from .runs import CAMPAIGN_FILES, output_folder, run_drawn, write_json
 from .spec import CampaignSpec, draw_samples, scenario_differences, versus_path
@@ -48,7 +49,7 @@ def twin_scenario(primary: Scenario, name: str) -> Scenario:
 
     path = versus_path(primary.source, name)
     if Path(path).resolve() == Path(primary.source).resolve():
-        raise ScenarioError("command line", "--versus",
+        raise OptionError("--versus",
                             f"another scenario than {primary.name} (the one it runs beside)",
                             name)
     return load_scenario(path)
@@ -66,7 +67,7 @@ def run_versus(a: Scenario, b: Scenario, spec: CampaignSpec, samples: int, seed:
     scenario (scenario, campaign.json's content, its rows)). ``out`` is a pmlm output
     folder written in place (``OutputFolder.live``, as run_campaign)."""
     if _dir_name(a.name) == _dir_name(b.name):  # one folder for both: B would overwrite A
-        raise ScenarioError("command line", "--versus", "a scenario whose name differs from "
+        raise OptionError("--versus", "a scenario whose name differs from "
                             f"{a.name!r} (each writes OUT/<name>/; nothing ran)", b.name)
     folder, own = output_folder(out)
     try:

@@ -34,7 +34,7 @@ from .common import (
     EXIT_OK,
     EXIT_PIPE,
     GuardedStdout,
-    StdoutFailed,
+    StdoutError,
     bad_input,
     error,
     shown,
@@ -132,7 +132,7 @@ def _silence_stdout() -> None:
         fd = os.open(os.devnull, os.O_WRONLY)
         os.dup2(fd, sys.stdout.fileno())
         os.close(fd)
-    with contextlib.suppress(OSError, StdoutFailed):
+    with contextlib.suppress(OSError, StdoutError):
         sys.stdout.flush()
 
 
@@ -170,7 +170,7 @@ def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
     SIGINT/SIGTERM are ignored from the end of the command on (a late second signal can
     then neither kill it nor change the code) instead of handed back to the caller."""
     from ..cosim.engine.interrupt import REQUESTED
-    from ..cosim.errors import ScenarioError
+    from ..cosim.errors import OptionError, ScenarioError
 
     parser = make_parser()
     try:
@@ -179,7 +179,7 @@ def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
         return int(exc.code or 0) if not isinstance(exc.code, str) else EXIT_BAD_INPUT
     empty = _empty_value(parser, args)
     if empty is not None:
-        return bad_input(ScenarioError("command line", empty[0], "a value, not an empty "
+        return bad_input(OptionError(empty[0], "a value, not an empty "
                                        "string", empty[1]))
     cwd = _cwd_problem()
     if cwd is not None:
@@ -205,7 +205,7 @@ def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
     except KeyboardInterrupt:
         error("interrupted")
         return 130
-    except StdoutFailed as exc:
+    except StdoutError as exc:
         return _stdout_error(exc.error)
     except OSError as exc:
         if exc.errno == errno.ENAMETOOLONG:

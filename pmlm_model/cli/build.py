@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..cosim.errors import ScenarioError
+from ..cosim.errors import OptionError, ScenarioError
 from .common import EXIT_FAIL, EXIT_OK, bad_input, error, writable_dir
 
 #: --fmi's values -> the builder's FMI versions
@@ -18,10 +18,10 @@ def _cmd_build(args: argparse.Namespace) -> int:
     try:
         unknown = [n for n in args.names if n not in FMU_NAMES]
         if unknown:
-            raise ScenarioError("command line", "NAMES", f"FMU names ({', '.join(FMU_NAMES)})",
+            raise OptionError("NAMES", f"FMU names ({', '.join(FMU_NAMES)})",
                                 " ".join(unknown))
         if args.no_execution_tool and (fmi, args.interface) != ("2.0", "cs"):
-            raise ScenarioError("command line", "--no-execution-tool",
+            raise OptionError("--no-execution-tool",
                                 "--no-execution-tool with --fmi 2 --interface cs only",
                                 f"--fmi {args.fmi} --interface {args.interface}")
         if args.dest:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..cosim.errors import ScenarioError
+from ..cosim.errors import OptionError, ScenarioError
 from ..cosim.output.output_folder import OutputFolder
 from ..cosim.scenario.memory_budget import check_rows
 from .common import (
@@ -42,7 +42,7 @@ def _show_progress(args: argparse.Namespace) -> bool:
 def _check_workers(args: argparse.Namespace) -> None:
     """--workers >= 0; a --scheduler that answers and whose workers have pmlm-model."""
     if args.workers < 0:
-        raise ScenarioError("command line", "--workers", "an integer >= 0", args.workers)
+        raise OptionError("--workers", "an integer >= 0", args.workers)
     if args.scheduler:
         from ..campaign.tasks import check_scheduler
 
@@ -70,13 +70,13 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         if args.resume is not None:
             record = _resume_args(args)
         elif args.scenario is None:
-            raise ScenarioError("command line", "SCENARIO", "a scenario (or --resume OUT)")
+            raise OptionError("SCENARIO", "a scenario (or --resume OUT)")
         path = resolve_scenario(args.scenario)
         sc0, spec = load_campaign(path)
         sc = _overridden(campaign_scenario(sc0, spec), args)
         _check_workers(args)
         if args.samples is not None and args.samples < 1:
-            raise ScenarioError("command line", "--samples", "an integer >= 1", args.samples)
+            raise OptionError("--samples", "an integer >= 1", args.samples)
         seed = args.seed if args.seed is not None else (spec.seed or 0)
         first = draw_sample(sc, spec, seed, args.replay if args.replay is not None else 0)
         check_sample(sc, first)
@@ -165,13 +165,13 @@ def _resume_args(args: argparse.Namespace) -> dict:
                        ("--versus", args.versus not in (None, "none")), ("--set", args.set),
                        ("--seed", args.seed is not None), ("--out", args.out is not None)):
         if given:
-            raise ScenarioError("command line", f"--resume with {opt}",
+            raise OptionError(f"--resume with {opt}",
                                 "no SCENARIO, --replay, --versus, --set, --seed or --out: "
                                 "the campaign folder records them")
     try:
         inv = read_invocation(Path(args.resume))
     except ValueError as exc:
-        raise ScenarioError("command line", "--resume", "a folder of an interrupted "
+        raise OptionError("--resume", "a folder of an interrupted "
                             "pmlm campaign", str(exc)) from None
     args.scenario, args.set, args.seed = inv["scenario"], list(inv.get("set") or []), \
         inv.get("seed")
@@ -184,7 +184,7 @@ def _resume_args(args: argparse.Namespace) -> dict:
                             else f"no {opt}"))
         setattr(args, key, recorded)
     if changed:
-        raise ScenarioError("command line", f"--resume {args.resume} with "
+        raise OptionError(f"--resume {args.resume} with "
                             + ", ".join(g for g, _ in changed),
                             "none of them, or what the campaign ran with ("
                             + ", ".join(r for _, r in changed)
@@ -218,10 +218,10 @@ def _check_record(record: dict, digests: dict[str, str], n: int, path, out: Path
     for key, text in what.items():
         if record.get(key) != digests[key]:
             if record.get(key) is None:
-                raise ScenarioError("command line", f"--resume {out}", "a campaign folder "
+                raise OptionError(f"--resume {out}", "a campaign folder "
                                     "written by this pmlm-model version (it records no "
                                     f"{key}): run the campaign anew")
-            raise ScenarioError("command line", f"--resume {out}", "the scenario and FMUs "
+            raise OptionError(f"--resume {out}", "the scenario and FMUs "
                                 f"the campaign ran with: {text} changed since (SHA-256 "
                                 f"{digests[key][:12]}, recorded {record[key][:12]}); run "
                                 "it anew into another --out")
@@ -234,7 +234,7 @@ def _check_record(record: dict, digests: dict[str, str], n: int, path, out: Path
     except (OSError, KeyError, ValueError, csv.Error):
         return  # nothing readable: the journal says what is wrong with it
     if done and done[-1] >= n:
-        raise ScenarioError("command line", f"--resume {out} with --samples",
+        raise OptionError(f"--resume {out} with --samples",
                             f"at least {done[-1] + 1}: {table} holds "
                             f"{len(done)} finished samples (up to sample {done[-1]}), "
                             "which --resume keeps", n)
@@ -430,7 +430,7 @@ def _cmd_campaign_report(args: argparse.Namespace) -> int:
         _check_workers(args)
         for opt, n in (("--samples", args.samples), ("--other-samples", args.other_samples)):
             if n < 0:
-                raise ScenarioError("command line", opt, "an integer >= 0", n)
+                raise OptionError(opt, "an integer >= 0", n)
         writable_dir(docs, "--docs")
         writable_dir(Path(args.work), "--work")
         fmu_dir = str(Path(args.fmu_dir)) if args.fmu_dir else None

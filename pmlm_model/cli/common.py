@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from ..cosim.algorithms.registry import ALGORITHM_NAMES, check_experiment, check_name
-from ..cosim.errors import ScenarioError
+from ..cosim.errors import OptionError
 from ..cosim.output.output_folder import (
     DEEPEST_FILE,
     TEMP_NAME_EXTRA,
@@ -32,7 +32,7 @@ EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_PIPE = 141
 
 
-class StdoutFailed(Exception):
+class StdoutError(Exception):
     """Writing the command's output to stdout failed (a closed pipe, a full disk): the
     OSError is ``.error``. Not an OSError, so that no handler of a file's errors takes it
     for one of its own."""
@@ -44,7 +44,7 @@ class StdoutFailed(Exception):
 
 class GuardedStdout:
     """sys.stdout while a command runs: the stream itself, except that an OSError from
-    writing it is a StdoutFailed (main() tells the reader that left from a full disk)."""
+    writing it is a StdoutError (main() tells the reader that left from a full disk)."""
 
     def __init__(self, stream: object) -> None:
         self.stream = stream
@@ -53,13 +53,13 @@ class GuardedStdout:
         try:
             return self.stream.write(text)  # type: ignore[attr-defined]
         except OSError as exc:
-            raise StdoutFailed(exc) from None
+            raise StdoutError(exc) from None
 
     def flush(self) -> None:
         try:
             self.stream.flush()  # type: ignore[attr-defined]
         except OSError as exc:
-            raise StdoutFailed(exc) from None
+            raise StdoutError(exc) from None
 
     def write_bytes(self, data: bytes) -> None:
         """``data`` as it is (no encoding), through the stream's buffer if it has one."""
@@ -72,7 +72,7 @@ class GuardedStdout:
             buffer.write(data)
             buffer.flush()
         except OSError as exc:
-            raise StdoutFailed(exc) from None
+            raise StdoutError(exc) from None
 
     def __getattr__(self, name: str) -> object:
         return getattr(self.stream, name)
@@ -167,7 +167,7 @@ def claim_folders(stack: contextlib.ExitStack, targets: Sequence[tuple[str, Path
     for source, target in targets:
         key = os.path.normcase(str(Path(target).parent.resolve() / Path(target).name))
         if key in seen:
-            raise ScenarioError("command line", "SCENARIO", "scenarios that write distinct "
+            raise OptionError("SCENARIO", "scenarios that write distinct "
                                 "folders (nothing ran; run them one at a time, each with its "
                                 "own --out)", f"{seen[key]} and {source} both write {target}")
         seen[key] = source
@@ -182,16 +182,16 @@ def writable_dir(path: str | Path, option: str) -> Path:
     p = Path(path)
     too_long = length_problem(p, extra_path=DEEPEST_FILE)
     if too_long is not None:
-        raise ScenarioError("command line", option, too_long)
+        raise OptionError(option, too_long)
     try:
         if p.exists() and not p.is_dir():
-            raise ScenarioError("command line", option, "a folder", f"{p} is a file")
+            raise OptionError(option, "a folder", f"{p} is a file")
         p.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(dir=p, prefix=".pmlm-write-test-")
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise ScenarioError("command line", option, "a writable folder",
+        raise OptionError(option, "a writable folder",
                             f"{p}: {exc.strerror or exc}") from None
     return p
 
@@ -201,9 +201,9 @@ def writable_file(path: str | Path, option: str) -> Path:
     p = Path(path)
     too_long = length_problem(p, TEMP_NAME_EXTRA)  # written beside as .<name>.XXXXXXXX
     if too_long is not None:
-        raise ScenarioError("command line", option, too_long)
+        raise OptionError(option, too_long)
     if p.is_dir():
-        raise ScenarioError("command line", option, "a file name", f"{p} is a folder")
+        raise OptionError(option, "a file name", f"{p} is a folder")
     writable_dir(p.parent if str(p.parent) else Path("."), option)
     return p
 
@@ -221,7 +221,7 @@ def own_file(path: str | Path, option: str, ours: Callable[[Path], bool], what: 
     except (OSError, ValueError):
         mine = False
     if not mine:
-        raise ScenarioError("command line", option, f"a new file or {what} written by pmlm",
+        raise OptionError(option, f"a new file or {what} written by pmlm",
                             f"{p} exists and is not {what} written by pmlm; it is left as "
                             "it is (--force replaces it)")
     return p
@@ -235,15 +235,15 @@ def fmu_paths(args: argparse.Namespace) -> dict[str, Path] | None:
 
     too_long = length_problem(args.fmu_dir, extra_path=DEEPEST_FILE)
     if too_long is not None:
-        raise ScenarioError("command line", "--fmu-dir", too_long)
+        raise OptionError("--fmu-dir", too_long)
     try:
         Path(args.fmu_dir).mkdir(parents=True, exist_ok=True)
         return ensure_fmus(args.fmu_dir)
     except FileExistsError:
-        raise ScenarioError("command line", "--fmu-dir", "a folder of buildable FMUs",
+        raise OptionError("--fmu-dir", "a folder of buildable FMUs",
                             f"{args.fmu_dir}, which is not a folder") from None
     except (BuildError, OSError) as exc:
-        raise ScenarioError("command line", "--fmu-dir", "a folder of buildable FMUs",
+        raise OptionError("--fmu-dir", "a folder of buildable FMUs",
                             str(exc)) from None
 
 

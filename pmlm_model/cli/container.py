@@ -7,7 +7,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from ..cosim.errors import ScenarioError
+from ..cosim.errors import OptionError, ScenarioError
 from .common import (
     EXIT_FAIL,
     EXIT_OK,
@@ -38,7 +38,7 @@ def _target(args: argparse.Namespace, name: str) -> Path:
     out = Path(args.output) if args.output else Path(f"{file_name(name)}_closed_loop.fmu")
     if out.is_symlink() or (out.exists() and not out.is_dir()):
         if not args.force and not is_our_container(out):
-            raise ScenarioError("command line", "-o", "a new file or a container FMU pmlm "
+            raise OptionError("-o", "a new file or a container FMU pmlm "
                                 "wrote (it is never replaced otherwise; --force replaces "
                                 "it)", f"{out}, which is not one")
     return writable_file(out, "-o")

@@ -7,7 +7,7 @@ import contextlib
 import json
 from pathlib import Path
 
-from ..cosim.errors import ScenarioError
+from ..cosim.errors import OptionError, ScenarioError
 from ..cosim.output.output_folder import OutputWriteError
 from .common import (
     EXIT_FAIL,
@@ -55,7 +55,7 @@ def _twins(args: argparse.Namespace, scenarios: list, plots: bool) -> list:
         twin = twin_scenario(sc, name.strip())
         key = Path(twin.source).resolve()
         if key in primaries:
-            raise ScenarioError("command line", "--versus", "a scenario that is not also "
+            raise OptionError("--versus", "a scenario that is not also "
                                 "a SCENARIO argument", name)
         if key not in seen:
             seen[key] = overridden(twin, args)

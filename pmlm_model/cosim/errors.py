@@ -1,4 +1,5 @@
-"""The errors of the co-simulation layer: bad scenarios, failed FMI calls, stopped runs."""
+"""The errors of the co-simulation layer: bad scenarios and options, failed FMI calls,
+and the record of why a run stopped (RunFailure)."""
 
 from __future__ import annotations
 
@@ -35,6 +36,16 @@ class ScenarioError(ValueError):
         super().__init__(msg)
 
 
+class OptionError(ScenarioError):
+    """A command-line option or argument is invalid: the message names it and what was
+    expected ("command line: --workers: expected an integer >= 0, got -1"). A
+    ScenarioError, so that every caller that reports bad input reports it (exit 2)."""
+
+    def __init__(self, option: str, expected: str, got: object = None,
+                 choices: Iterable[str] = ()) -> None:
+        super().__init__("command line", option, expected, got, choices)
+
+
 class FmuFileError(ScenarioError):
     """An FMU file that cannot be loaded: the message names the file and what is wrong."""
 
@@ -43,7 +54,7 @@ class FmuFileError(ScenarioError):
 
 
 @dataclass
-class RunError:
+class RunFailure:
     """Why a run stopped early: FMU instance, FMI call, time and the FMU's logged text."""
 
     instance: str
@@ -58,8 +69,8 @@ class RunError:
 
 
 class FMUCallError(RuntimeError):
-    """An FMI call returned discard/error/fatal; carries the RunError."""
+    """An FMI call returned discard/error/fatal; carries the RunFailure."""
 
-    def __init__(self, error: RunError) -> None:
+    def __init__(self, error: RunFailure) -> None:
         self.error = error
         super().__init__(str(error))

@@ -53,7 +53,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 
 from .. import __version__, core
-from ..analysis.sampled import LoopFailure, PlantNumerics, zoh_loop
+from ..analysis.sampled import LoopError, PlantNumerics, zoh_loop
 from ..cosim.scenario.scenario_file import Scenario, load_scenario, resolve_scenario
 
 __all__ = [
@@ -388,7 +388,7 @@ def coupling_error(sc: Scenario, t: np.ndarray, continuous: dict[str, np.ndarray
             rec["controller.rho"].append(u.rho)
             rec["controller.h_stable"].append(u.h_stable)
             rec["trajectory.y_ref"].append(loop.trajectory.evaluate(s.t)[0])
-    except LoopFailure as exc:
+    except LoopError as exc:
         raise CrossCheckError(
             f"scenario {sc.name}: the zero-order-hold loop at the fixed step {h:g} s fails "
             f"at t = {exc.t:.6g} s ({exc.reason}); choose a scenario that is stable at its step"
@@ -553,7 +553,7 @@ def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
     at its fixed step, else CrossCheckError). Returns the model directories.
 
     Each model directory is a pmlm output folder (cosim/output/output_folder.py): claimed (locked,
-    ForeignOutput if it holds a file of someone else's, unless ``force``) before any
+    ForeignOutputError if it holds a file of someone else's, unless ``force``) before any
     work, and replaced whole only after every case was computed; so a failing export
     leaves an earlier one as it was.
 

@@ -27,7 +27,7 @@ from ..engine.coupling import States, free, gauss_seidel_step, read_all, restore
 from ..engine.interrupt import REQUESTED, stop_here
 from ..engine.plan import Plan, Port, Signal
 from ..engine.recorder import Recorder
-from ..errors import FMUCallError, RunError
+from ..errors import FMUCallError, RunFailure
 
 #: Step growth and shrink limits, and the safety factor on the error-based step.
 GROW, SHRINK, SAFETY = 2.0, 0.2, 0.9
@@ -72,7 +72,7 @@ class AdaptiveStep:
                 if REQUESTED.is_set():
                     raise stop_here(t)
                 if accepted + rejected >= ex.max_steps:
-                    raise FMUCallError(RunError(
+                    raise FMUCallError(RunFailure(
                         "master", self.__class__.__name__, t, "error",
                         f"{accepted + rejected} steps (accepted + rejected) before reaching "
                         f"t = {t_stop:g} s, the limit; raise it with --max-steps "
@@ -317,8 +317,8 @@ class ImplicitStep(AdaptiveStep):
         return u_new, self._residual(saved, u_new, t, h, True)
 
 
-def _not_converged(instance: str, t: float, r: list[float]) -> RunError:
-    return RunError(instance, "implicit coupling", t, "discard",
+def _not_converged(instance: str, t: float, r: list[float]) -> RunFailure:
+    return RunFailure(instance, "implicit coupling", t, "discard",
                     f"the secant iteration did not converge (residual {max(map(abs, r)):.3g})")
 
 

@@ -31,7 +31,7 @@ from fmpy import read_model_description
 from ..engine.plan import gauss_seidel_order, output_grid
 from ..engine.results import RunResult, evaluate
 from ..engine.system import check_names
-from ..errors import FMUCallError, RunError, ScenarioError
+from ..errors import FMUCallError, RunFailure, ScenarioError
 from ..fmi.cs_instance import FmuLog
 from ..fmi.me_instance import ME_INSTANCES, MEInstance
 from ..fmi.unpacked import unpacked
@@ -219,7 +219,7 @@ def run_model_exchange(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
     t_out = ex.start + grid.interval * np.arange(grid.points + 1)
     t_out[-1] = ex.stop
     run = ModelExchangeRun(sc, paths)
-    error: RunError | None = None
+    error: RunFailure | None = None
     rows: list[dict[str, float]] = []
     times: list[float] = []
     lo, hi = math.inf, -math.inf
@@ -243,7 +243,7 @@ def run_model_exchange(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
                             max_step=ex.max_step, dense_output=True)
             if sol.status != 0:
                 logged = " | ".join(filter(None, (run.log.text(n) for n in run.instances)))
-                raise FMUCallError(RunError("model-exchange", f"solve_ivp({METHOD})", t,
+                raise FMUCallError(RunFailure("model-exchange", f"solve_ivp({METHOD})", t,
                                             "error", f"{sol.message} (FMUs: {logged})"))
             steps += sol.t.size - 1  # accepted solver steps
             for ti in t_eval.tolist():

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import threading
 
-from ..errors import FMUCallError, RunError
+from ..errors import FMUCallError, RunFailure
 
 REQUESTED = threading.Event()
 
 
 def stop_here(t: float) -> FMUCallError:
     """The error that ends a run at ``t`` because a stop was requested."""
-    return FMUCallError(RunError("master", "run", t, "interrupted",
+    return FMUCallError(RunFailure("master", "run", t, "interrupted",
                                  "stopped by a signal (SIGINT/SIGTERM); results up to here "
                                  "are kept"))

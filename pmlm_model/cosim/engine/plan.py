@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from ..fmi.cs_instance import Slave
+from ..fmi.cs_instance import CSInstance
 from ..scenario.scenario_file import DEFAULT_OUTPUT_INTERVAL, Experiment, Scenario
 from .system import System
 
@@ -33,7 +33,7 @@ Signal = tuple[Any, int]
 class Port:
     """One FMU instance as a step sees it."""
 
-    slave: Slave
+    slave: CSInstance
     name: str
     #: (input position, source output buffer, position there), one per connected input
     links: tuple[tuple[int, Any, int], ...]
@@ -109,7 +109,7 @@ class Plan:
         return {f"{p.name}.{o}": p.slave.unit(o) for p in self.ports for o in p.slave.outputs}
 
 
-def gauss_seidel_order(sc: Scenario, slaves: dict[str, Slave]) -> list[str]:
+def gauss_seidel_order(sc: Scenario, slaves: dict[str, CSInstance]) -> list[str]:
     """Instance names ordered by the connections: a source before a destination whose
     connected outputs depend directly on that input (ModelStructure); scenario order
     otherwise (and to break a loop)."""
@@ -134,7 +134,7 @@ def gauss_seidel_order(sc: Scenario, slaves: dict[str, Slave]) -> list[str]:
     return order
 
 
-def _coupled_outputs(sc: Scenario, slaves: dict[str, Slave],
+def _coupled_outputs(sc: Scenario, slaves: dict[str, CSInstance],
                      ports: dict[str, Port], feedthrough: bool) -> list[Signal]:
     """Connected outputs that depend on inputs (``feedthrough``) or on none (states)."""
     used = {(c.src, c.src_var) for c in sc.connections}

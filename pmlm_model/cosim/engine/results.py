@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ...analysis.metrics import Metrics, bound_margin, compute_metrics
-from ..errors import RunError
+from ..errors import RunFailure
 
 if TYPE_CHECKING:
     from ..scenario.scenario_file import Scenario
@@ -58,7 +58,7 @@ class RunResult:
     algorithm: str
     step: float | None
     t_end: float
-    error: RunError | None = None
+    error: RunFailure | None = None
     #: aggregated FMU warnings and errors (fmi.LogEntry.as_dict), a handful per run
     warnings: list[dict[str, Any]] = field(default_factory=list)
     extremes: tuple[float, float] | None = None  #: min/max of the bound signal over every step
@@ -183,7 +183,7 @@ def evaluate(result: RunResult) -> RunResult:
 _FMU_PREFIX = re.compile(r"\S+ '[^']*' at t = \S+ s: ")
 
 
-def error_text(error: RunError | None) -> str:
+def error_text(error: RunFailure | None) -> str:
     """The error of a stopped run with one copy of each FMU message: the master's
     "instance: call returned status at t" once, each logged message without the FMU's
     own "Type 'instance' at t = ... s:" prefix, and no message that another one contains."""

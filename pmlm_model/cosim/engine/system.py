@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import FmuFileError, ScenarioError
-from ..fmi.cs_instance import FmuLog, Slave
+from ..fmi.cs_instance import CSInstance, FmuLog
 from ..fmi.fmu_file_checks import check_fmu_file
 from ..fmi.unpacked import unpacked
 from ..scenario.scenario_file import Scenario
@@ -36,7 +36,7 @@ class System:
     def __init__(self, sc: Scenario, fmu_paths: dict[str, Path]) -> None:
         self.sc = sc
         self.log = FmuLog()
-        self.slaves: dict[str, Slave] = {}
+        self.slaves: dict[str, CSInstance] = {}
         unzipped: dict[str, str] = {}
         for inst in sc.fmus.values():
             if inst.type not in fmu_paths:
@@ -47,7 +47,7 @@ class System:
                 check_fmu_file(path)
                 unzipped[inst.type] = unpacked(path)
             try:
-                self.slaves[inst.name] = Slave(inst.name, inst.type, path,
+                self.slaves[inst.name] = CSInstance(inst.name, inst.type, path,
                                                unzipped[inst.type], self.log)
             except Exception as exc:  # noqa: BLE001 - fmpy raises plain Exception
                 raise FmuFileError(path, f"loading its binary failed: {exc}") from None

@@ -1,6 +1,6 @@
-"""The FMI 2.0 binding of the master: one FMU instance (``Slave``) and the log.
+"""The FMI 2.0 binding of the master: one FMU instance (``CSInstance``) and the log.
 
-``Slave`` is the only module that calls fmpy's raw FMI functions; the macro-step
+``CSInstance`` is the only module that calls fmpy's raw FMI functions; the macro-step
 calls it binds to the instance (fmi2SetReal, fmi2DoStep, fmi2GetReal: no per-call
 Python wrapper, no allocation, as FMPy's own ``simulateCS``) are what the coupling
 plan (plan.py) binds to its buffers. ``FmuLog`` is the logger callback of every instance: it keeps
@@ -40,7 +40,7 @@ from fmpy.fmi2 import (
 from fmpy.fmi2 import printLogMessage as _fmpy_print
 
 from ...fmus.native import is_native_binary
-from ..errors import FMUCallError, FmuFileError, RunError
+from ..errors import FMUCallError, FmuFileError, RunFailure
 from .unpacked import model_description
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
@@ -185,7 +185,7 @@ class FmuLog:
         return sorted(self.entries.values(), key=lambda e: (e.status != "error", -e.count))
 
 
-class Slave:
+class CSInstance:
     """One FMU instance: the FMI 2.0 co-simulation calls, nothing else.
 
     After ``instantiate`` the three calls of a macro step are bound to the
@@ -250,7 +250,7 @@ class Slave:
         """Raise FMUCallError naming ``call`` and ``t`` for a status >= fmi2Discard."""
         if status >= 2:
             self.fatal = self.fatal or status >= 4
-            raise FMUCallError(RunError(self.name, call, t, STATUS[status],
+            raise FMUCallError(RunFailure(self.name, call, t, STATUS[status],
                                         self._log.text(self.name)))
 
     def vr(self, name: str) -> int:

@@ -17,7 +17,7 @@ from typing import Any
 from fmpy.fmi2 import FMU2Model
 from fmpy.fmi3 import FMU3Model
 
-from ..errors import FMUCallError, FmuFileError, RunError
+from ..errors import FMUCallError, FmuFileError, RunFailure
 from .cs_instance import STATUS, FmuLog
 from .unpacked import model_description
 
@@ -69,7 +69,7 @@ class MEInstance:
         what = str(exc)
         status = 4 if "(fatal)" in what else 2 if "(discard)" in what else 3
         text = self._log.text(self.name) or what
-        return FMUCallError(RunError(self.name, call, t, STATUS[status], text))
+        return FMUCallError(RunFailure(self.name, call, t, STATUS[status], text))
 
     def call(self, call: str, t: float, fn, *args) -> Any:
         """fmpy's wrapper ``fn(*args)``; FMUCallError on fmi3Error or worse."""
@@ -115,7 +115,7 @@ class MEInstance:
         self.call(f"fmi3Set{var.type}({name})", t, setter)
         new = list(self._log.recent.get(self.name, ()))[before:]
         if any(status >= 3 for status, _ in new):  # refused (logged): the value did not change
-            raise FMUCallError(RunError(self.name, f"fmi3Set{var.type}({name})", t, "error",
+            raise FMUCallError(RunFailure(self.name, f"fmi3Set{var.type}({name})", t, "error",
                                         self._log.text(self.name)))
 
     def _discrete_update(self, t: float) -> None:
@@ -125,7 +125,7 @@ class MEInstance:
             need, terminate, _, _, defined, nxt = self.call("fmi3UpdateDiscreteStates", t,
                                                             f.updateDiscreteStates)
             if terminate:
-                raise FMUCallError(RunError(self.name, "fmi3UpdateDiscreteStates", t, "error",
+                raise FMUCallError(RunFailure(self.name, "fmi3UpdateDiscreteStates", t, "error",
                                             "the FMU asked to terminate the simulation"))
         self.next_event = nxt if defined and math.isfinite(nxt) else None
 
@@ -227,7 +227,7 @@ class ME2Instance(MEInstance):
         self.call(call, t, setter)
         new = list(self._log.recent.get(self.name, ()))[before:]
         if any(status >= 3 for status, _ in new):  # refused (logged): the value did not change
-            raise FMUCallError(RunError(self.name, call, t, "error", self._log.text(self.name)))
+            raise FMUCallError(RunFailure(self.name, call, t, "error", self._log.text(self.name)))
 
     def _discrete_update(self, t: float) -> None:
         need = True
@@ -235,7 +235,7 @@ class ME2Instance(MEInstance):
             need, terminate, _, _, defined, nxt = self.call("fmi2NewDiscreteStates", t,
                                                             self._fmu.newDiscreteStates)
             if terminate:
-                raise FMUCallError(RunError(self.name, "fmi2NewDiscreteStates", t, "error",
+                raise FMUCallError(RunFailure(self.name, "fmi2NewDiscreteStates", t, "error",
                                             "the FMU asked to terminate the simulation"))
         self.next_event = nxt if defined and math.isfinite(nxt) else None
 

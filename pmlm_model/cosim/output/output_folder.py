@@ -6,12 +6,12 @@ each case of ``pmlm report --work``) goes through ``OutputFolder``:
 
 - **lock**: ``claim()`` takes an exclusive ``flock`` on ``.<name>.pmlm-lock`` beside the
   folder (created once, never removed: removing a lock file races) before anything runs;
-  a second process claiming the same folder fails at once (``OutputInUse``).
+  a second process claiming the same folder fails at once (``OutputInUseError``).
 - **ownership**: a folder is pmlm's own when it holds the marker ``.pmlm-output`` (first
   line ``MARKER_FORMAT``, then one line per file pmlm wrote there) and nothing else but
   those files, as regular files (no symlink); a folder of an older pmlm version (no marker,
   a summary.json of ours listing every file) counts too, and so does an empty folder. Any
-  other folder, file or symlink at the output path is an ``ForeignOutput`` error naming
+  other folder, file or symlink at the output path is a ``ForeignOutputError`` naming
   the first foreign entry, unless ``force``: then that path is replaced as a whole (moved
   aside, then removed without following any symlink in it).
 - **atomic replace**: ``write()`` gives a fresh temporary folder ``.<name>.pmlm-new-*``
@@ -45,10 +45,10 @@ import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-from ..errors import ScenarioError
+from ..errors import OptionError
 from ..scenario.value_checks import MAX_FILE_NAME
 
-__all__ = ["MARKER", "MARKER_FORMAT", "ForeignOutput", "OutputFolder", "OutputInUse",
+__all__ = ["MARKER", "MARKER_FORMAT", "ForeignOutputError", "OutputFolder", "OutputInUseError",
            "OutputWriteError", "file_name", "foreign_entry", "length_problem", "replace_file",
            "shorten", "system_limits"]
 
@@ -114,7 +114,7 @@ def shorten(text: str, keep: int = 60) -> str:
 TEMP_NAME_EXTRA, DEEPEST_FILE = 19, 128
 
 
-class ForeignOutput(ScenarioError):
+class ForeignOutputError(OptionError):
     """The output path holds something pmlm did not write (exit 2, nothing ran)."""
 
     def __init__(self, option: str, target: Path, what: str) -> None:
@@ -124,7 +124,7 @@ class ForeignOutput(ScenarioError):
                                   "whole)")
 
 
-class OutputInUse(ScenarioError):
+class OutputInUseError(OptionError):
     """Another process holds the output folder's lock (exit 2, nothing ran)."""
 
     def __init__(self, option: str, target: Path, lock: Path, holder: str) -> None:
@@ -276,20 +276,21 @@ class OutputFolder:
     # -- claim ---------------------------------------------------------------------
 
     def claim(self) -> OutputFolder:
-        """Lock the folder and check it can be replaced (ForeignOutput, OutputInUse, or a
-        ScenarioError for a folder that cannot be written); idempotent."""
+        """Lock the folder and check it can be replaced (ForeignOutputError,
+        OutputInUseError, or an OptionError for a folder that cannot be written);
+        idempotent."""
         if self._fd is not None:
             return self
         t = self.target
         if t.parent == t:
-            raise ScenarioError("command line", self.option, "a folder below the root", str(t))
+            raise OptionError(self.option, "a folder below the root", str(t))
         too_long = length_problem(t, TEMP_NAME_EXTRA, DEEPEST_FILE)
         if too_long is not None:
-            raise ScenarioError("command line", self.option, f"{too_long}; nothing ran")
+            raise OptionError(self.option, f"{too_long}; nothing ran")
         for p in (t.parent, *t.parent.parents):
             if p.exists() or p.is_symlink():
                 if not p.is_dir():
-                    raise ScenarioError("command line", self.option, "a writable folder",
+                    raise OptionError(self.option, "a writable folder",
                                         f"{p} is a file, not a folder")
                 break
         try:
@@ -300,7 +301,7 @@ class OutputFolder:
             why = exc.strerror or str(exc)
             if exc.errno == errno.ELOOP:
                 why = "a symbolic link (a lock file is never followed)"
-            raise ScenarioError("command line", self.option, "a writable folder",
+            raise OptionError(self.option, "a writable folder",
                                 f"{exc.filename or t.parent}: {why}") from None
         if not _lock(fd):
             try:
@@ -308,7 +309,7 @@ class OutputFolder:
             except OSError:
                 holder = ""
             os.close(fd)
-            raise OutputInUse(self.option, t, self.lock_path,
+            raise OutputInUseError(self.option, t, self.lock_path,
                               f"pid {holder} " if holder.isdigit() else "")
         self._fd = fd
         try:
@@ -318,7 +319,7 @@ class OutputFolder:
             self._recover()
             why = foreign_entry(t)
             if why is not None and not self.force:
-                raise ForeignOutput(self.option, t, why)
+                raise ForeignOutputError(self.option, t, why)
         except BaseException:
             self.release()
             raise

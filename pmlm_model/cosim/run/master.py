@@ -32,7 +32,7 @@ from ..engine.plan import Plan, compile_plan, gauss_seidel_order, output_grid
 from ..engine.recorder import Recorder
 from ..engine.results import RunResult, evaluate
 from ..engine.system import System
-from ..errors import FMUCallError, RunError
+from ..errors import FMUCallError, RunFailure
 from ..fmi.cs_instance import FmuLog
 from ..scenario.scenario_file import Scenario
 
@@ -113,7 +113,7 @@ def run_scenario(
         fmu_paths = ensure_fmus()
     runner = algorithm.make()
     system = System(sc, fmu_paths)
-    error: RunError | None = None
+    error: RunFailure | None = None
     rec: Recorder | None = None
     plan: Plan | None = None
     steps = 0

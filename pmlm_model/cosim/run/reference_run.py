@@ -16,7 +16,7 @@ from ...analysis.monolithic import ClosedLoop, simulate
 from ...core import PMLMError, PulseTrain
 from ..engine.progress import TimeBar
 from ..engine.results import RunResult, evaluate
-from ..errors import RunError
+from ..errors import RunFailure
 from ..scenario.fmu_types import CONTROLLER, DISTURBANCE, FMU_TYPES, PLANT, TRAJECTORY, UNITS
 from ..scenario.scenario_file import Scenario, ScenarioError, model_parameters, standard_connections
 
@@ -94,7 +94,7 @@ def run_reference(sc: Scenario, progress: bool = False) -> RunResult:
                 cols[key] = r.series[var]
                 units[key] = UNITS.get(var, "1")
     except (PMLMError, RuntimeError) as exc:
-        error = RunError("reference", f"solve_ivp({opt.method})", ex.start, "error", str(exc))
+        error = RunFailure("reference", f"solve_ivp({opt.method})", ex.start, "error", str(exc))
     wall = time.perf_counter() - wall
     res = RunResult(
         scenario=sc, kind="reference", time=t, columns=cols, units=units, steps=nfev,
