@@ -77,8 +77,8 @@ def test_inputs_exercise_the_models(tree):
     assert 0.0 < inp["y"].min() - cp.y_min < 1e-3
 
 
-def test_reference_is_not_the_fmus_output(tree):
-    """The plant reference is Radau's: the FMU's RODAS3 differs from it, by little."""
+def test_expected_outputs_are_not_the_fmus_output(tree):
+    """The plant's expected outputs are Radau's: the FMU's RODAS3 differs from it, by little."""
     d = model_dir(tree[0], "PMLMPlant")
     opt, ref, inp = _files(d)
     res = simulate_fmu(str(d / "PMLMPlant.fmu"), stop_time=opt["StopTime"],
@@ -91,7 +91,7 @@ def test_container_band_and_unstable_scenario(tree):
     d = model_dir(tree[0], "quickstart_closed_loop")
     text = (d / "README.md").read_text()
     assert "| `plant.y` |" in text and "Left out: `controller.e`" in text
-    # at a 1 ms step the quickstart loop is unstable: no reference can be justified
+    # at a 1 ms step the quickstart loop is unstable: no expected outputs can be justified
     sc = load_scenario(resolve_scenario("quickstart")).with_overrides(step=1e-3)
     with pytest.raises(CrossCheckError, match="fixed step 0.001 s fails"):
         container_case(d / "quickstart_closed_loop.fmu", sc)

@@ -198,10 +198,12 @@ def test_did_you_mean_in_a_scenario_file(tmp_path, capsys, old, new, said) -> No
 def test_verify_names_its_own_options(tmp_path, fmus, capsys) -> None:
     assert main(["verify", str(fmus["Trajectory"])]) == 2
     err = capsys.readouterr().err
-    assert "give the reference CSV with --ref" in err and "ref=" not in err, err
-    assert main(["verify", str(tmp_path), "--ref", "x.csv", "--in", "u.csv"]) == 2
+    assert "give the expected-outputs CSV with --expected" in err and "expected=" not in err, err
+    assert main(["verify", str(tmp_path), "--expected", "x.csv", "--in", "u.csv"]) == 2
     err = capsys.readouterr().err
-    assert "--ref and --in go with an FMU file, not a directory" in err, err
+    assert "--expected and --in go with an FMU file, not a directory" in err, err
+    assert main(["verify", str(tmp_path), "--ref", "x.csv"]) == 2  # the old name of --expected
+    assert "--expected goes with an FMU file" in capsys.readouterr().err
 
 
 # -- kind as an FMI Enumeration ----------------------------------------------------------------

@@ -73,9 +73,9 @@ def test_exported_tree_passes(tree, tmp_path):
 def test_changed_mass_fails_naming_the_variables(tree, tmp_path):
     d = model_dir(tree[0], "PMLMPlant")
     fmu = _plant_with_mass(d / "PMLMPlant.fmu", tmp_path / "PMLMPlant.fmu", 2.8)
-    # an FMU from anywhere, with the reference files given explicitly
+    # an FMU from anywhere, with the expected outputs, inputs and options given explicitly
     junit = tmp_path / "junit.xml"
-    report = verify(fmu, ref=d / "PMLMPlant_ref.csv", inputs=d / "PMLMPlant_in.csv",
+    report = verify(fmu, expected=d / "PMLMPlant_ref.csv", inputs=d / "PMLMPlant_in.csv",
                     opt=d / "PMLMPlant_ref.opt", junit=junit)
     assert not report.passed
     (m,) = report.models
@@ -101,7 +101,7 @@ def test_nothing_to_verify(tmp_path):
     with pytest.raises(VerifyError, match="no model directory"):
         verify(tmp_path)
     (tmp_path / "a.fmu").write_bytes(b"")
-    with pytest.raises(VerifyError, match="no reference"):
+    with pytest.raises(VerifyError, match="no expected outputs"):
         verify(tmp_path / "a.fmu")
 
 
@@ -125,7 +125,7 @@ def test_cli_verify_exit_codes(tree, tmp_path, capsys):
     assert "5/5 models passed" in capsys.readouterr().out
     d = model_dir(root, "PMLMPlant")
     fmu = _plant_with_mass(d / "PMLMPlant.fmu", tmp_path / "PMLMPlant.fmu", 2.8)
-    assert _cli(["verify", str(fmu), "--ref", str(d / "PMLMPlant_ref.csv"),
+    assert _cli(["verify", str(fmu), "--expected", str(d / "PMLMPlant_ref.csv"),
                  "--in", str(d / "PMLMPlant_in.csv"), "--opt", str(d / "PMLMPlant_ref.opt")]) == 1
     assert "FAIL PMLMPlant" in capsys.readouterr().out
     assert _cli(["verify", str(tmp_path / "missing")]) == 2

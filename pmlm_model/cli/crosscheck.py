@@ -1,4 +1,5 @@
-"""``pmlm crosscheck``: the FMUs in the FMI Cross-Check layout, with references."""
+"""``pmlm crosscheck``: the FMUs in the FMI Cross-Check layout, with their expected
+outputs."""
 
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
             args.junit = own_file(args.junit, "--junit", is_our_junit, "a JUnit report of "
                                   "pmlm verify", args.force)
         n_cases = 5 + (7 if args.fmi3 else 0)
-        with Ticks(n_cases, "crosscheck: references", "model", args.quiet) as tick:
+        with Ticks(n_cases, "crosscheck: expected outputs", "model", args.quiet) as tick:
             dirs = export_crosscheck(args.dest, fmu_paths(args), args.scenario,
                                      force=args.force, fmi3=args.fmi3, tick=tick)
     except (ScenarioError, CrossCheckError) as exc:
@@ -50,14 +51,14 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("crosscheck", aliases=["export-crosscheck"],
-                       help="write the FMUs, inputs and references in the FMI Cross-Check "
+                       help="write the FMUs, inputs and expected outputs in the FMI Cross-Check "
                             "layout (DEST/fmus/2.0/cs/<platform>/pmlm-model/<version>/)")
     p.add_argument("dest", metavar="DEST", help="root of the cross-check tree")
     p.add_argument("--scenario", default="quickstart",
                    help="closed loop of the container FMU (stable at its fixed step; "
                         "default quickstart)")
     p.add_argument("--verify", action="store_true",
-                   help="then run every exported FMU with fmpy against its reference")
+                   help="then run every exported FMU with fmpy against its expected outputs")
     p.add_argument("--junit", default=None, metavar="FILE",
                    help="with --verify: write JUnit XML")
     p.add_argument("--fmi3", action="store_true",

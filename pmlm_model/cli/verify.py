@@ -1,4 +1,4 @@
-"""``pmlm verify``: FMUs against reference results by the FMI Cross-Check rules (fmpy)."""
+"""``pmlm verify``: FMUs against their expected outputs by the FMI Cross-Check rules (fmpy)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from ..cosim.errors import ScenarioError
 from .common import EXIT_FAIL, EXIT_OK, add_force, bad_input, own_file
 
 #: The messages of verify() name this command's options.
-OPTIONS = {"ref": "--ref", "inputs": "--in", "opt": "--opt"}
+OPTIONS = {"expected": "--expected", "inputs": "--in", "opt": "--opt"}
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
@@ -26,7 +26,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     total = len(find_models(path)) if path.is_dir() else 1
     try:
         with Ticks(total, "verify", "model", args.quiet) as tick:
-            report = verify(args.path, ref=args.ref, inputs=args.inputs, opt=args.opt,
+            report = verify(args.path, expected=args.expected, inputs=args.inputs, opt=args.opt,
                             junit=args.junit, option_names=OPTIONS, tick=tick)
     except VerifyError as exc:
         return bad_input(exc)
@@ -36,16 +36,19 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("verify",
-                       help="simulate FMUs with fmpy and compare with their references "
+                       help="simulate FMUs with fmpy and compare with their expected outputs "
                             "(fmpy validate_result); exit 1 if one leaves the band")
     p.add_argument("path", metavar="PATH",
                    help="an FMU, a cross-check model folder (<Model>/<Model>.fmu ...) or a "
                         "tree of them")
-    p.add_argument("--ref", default=None, help="reference CSV (default <FMU>_ref.csv)")
+    p.add_argument("--expected", default=None, metavar="FILE",
+                   help="expected outputs CSV (default <FMU>_ref.csv)")
+    p.add_argument("--ref", dest="expected", help=argparse.SUPPRESS)  # the old name
     p.add_argument("--in", dest="inputs", default=None,
                    help="input CSV (default <FMU>_in.csv if it exists)")
     p.add_argument("--opt", default=None,
-                   help="options file (default <FMU>_ref.opt; else the reference's time grid)")
+                   help="options file (default <FMU>_ref.opt; else the expected outputs' "
+                        "time grid)")
     p.add_argument("--junit", default=None, metavar="FILE", help="write JUnit XML")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_force(p)

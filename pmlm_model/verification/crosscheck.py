@@ -1,4 +1,4 @@
-"""Export the FMUs in the FMI Cross-Check layout, with references computed from the core.
+"""Export the FMUs in the FMI Cross-Check layout, with expected outputs from the core.
 
 ``export_crosscheck(dest)`` writes, for each FMU and for the closed-loop container FMU
 of a fixed-step scenario (default ``quickstart``)::
@@ -6,11 +6,11 @@ of a fixed-step scenario (default ``quickstart``)::
     DEST/fmus/2.0/cs/<platform>/pmlm-model/<version>/<Model>/
         <Model>.fmu        the FMU
         <Model>_in.csv     input signals (FMUs with inputs only)
-        <Model>_ref.csv    reference outputs on the output grid
+        <Model>_ref.csv    the expected outputs on the output grid
         <Model>_ref.opt    StartTime, StopTime, StepSize, RelTol
-        README.md          what is exercised and how the reference was computed
+        README.md          what is exercised and how the expected outputs were computed
 
-The reference is never the FMU's own output; it comes from ``pmlm_model.core`` and
+The expected outputs are never the FMU's own; they come from ``pmlm_model.core`` and
 scipy, with the FMU's default parameters (= the core's defaults):
 
 - PMLMPlant: eq (1)-(6) solved by Radau (rtol 1e-10), restarted at every grid point
@@ -77,18 +77,18 @@ __all__ = [
 TOOL_NAME = "pmlm-model"
 FMI_VERSION = "2.0"
 FMI_TYPE = "cs"
-#: Tolerances of the scipy reference solves.
+#: Tolerances of the scipy solves behind the expected outputs.
 RTOL, ATOL = 1e-10, 1e-12
-#: fmpy's band (validate_signal): 10 % of the reference's range, +-10 of 1000 band samples.
+#: fmpy's band (validate_signal): 10 % of the expected signal's range, +-10 of 1000 band samples.
 BAND_DY = 0.1
 #: The default scenario of the container FMU (stable at its fixed step).
 CONTAINER_SCENARIO = "quickstart"
-#: Container outputs in its reference (the others are discussed in its README).
+#: Container outputs in its expected outputs (the others are discussed in its README).
 CONTAINER_VARIABLES = (
     "plant.y", "plant.y_dot", "plant.y_ddot", "controller.x", "controller.rho",
     "controller.h_stable", "trajectory.y_ref",
 )
-#: Rows of a reference file: the cross-check tools flag more than 1000 samples.
+#: Rows of an expected-outputs file: the cross-check tools flag more than 1000 samples.
 MAX_ROWS = 1001
 #: The plant's integrators, by its parameter ``integrator``.
 _INTEGRATOR = {core.RK4: "RK4", core.RODAS3: "RODAS3"}
@@ -100,7 +100,7 @@ class CrossCheckError(RuntimeError):
 
 @dataclass(frozen=True)
 class RefOptions:
-    """The ``_ref.opt`` file: start, stop, communication step (s), reference rtol."""
+    """The ``_ref.opt`` file: start, stop, communication step (s), the expected outputs' rtol."""
 
     start: float
     stop: float
@@ -121,13 +121,13 @@ class RefOptions:
 
 @dataclass
 class Case:
-    """One cross-check model: its FMU, options, inputs, reference and README text."""
+    """One cross-check model: its FMU, options, inputs, expected outputs and README text."""
 
     model: str
     fmu: Path
     opt: RefOptions
     inputs: dict[str, np.ndarray] | None  #: name -> samples on opt.grid() (no time)
-    reference: dict[str, np.ndarray]  #: output name -> samples on opt.grid() (no time)
+    expected: dict[str, np.ndarray]  #: output name -> samples on opt.grid() (no time)
     readme: str
     fmi_version: str = FMI_VERSION
     fmi_type: str = FMI_TYPE  #: "cs" or "me" (FMI 3.0 Model Exchange)
@@ -157,7 +157,7 @@ def _pulse(t: np.ndarray, start: float, width: float, peak: float) -> np.ndarray
 # -- the cases ----------------------------------------------------------------------
 
 
-def _plant_reference(t: np.ndarray, v: np.ndarray, f_ext: np.ndarray,
+def _plant_solution(t: np.ndarray, v: np.ndarray, f_ext: np.ndarray,
                      p: core.PlantParams) -> tuple[list[float], list[float]]:
     """y, y_dot on the grid ``t``: eq (1)-(6) by Radau over each grid step [t_k, t_k+1]
     with the inputs v[k], f_ext[k] constant over it, from rest at y = 0."""
@@ -174,7 +174,7 @@ def _plant_reference(t: np.ndarray, v: np.ndarray, f_ext: np.ndarray,
         sol = solve_ivp(rhs, (float(t[k]), float(t[k + 1])), [y, yd], method="Radau",
                         rtol=RTOL, atol=ATOL)
         if sol.status != 0:
-            raise CrossCheckError(f"PMLMPlant reference: Radau failed at t = {t[k]}: "
+            raise CrossCheckError(f"PMLMPlant expected outputs: Radau failed at t = {t[k]}: "
                                   f"{sol.message}")
         y, yd = float(sol.y[0, -1]), float(sol.y[1, -1])
         ys.append(y)
@@ -184,7 +184,7 @@ def _plant_reference(t: np.ndarray, v: np.ndarray, f_ext: np.ndarray,
 
 def _plant_outputs(p: core.PlantParams, t: np.ndarray, ys: list[float], yds: list[float],
                    v: np.ndarray, f_ext: np.ndarray) -> dict[str, np.ndarray]:
-    """The plant's reference outputs on the grid from its states (ys, yds); y_ddot with the
+    """The plant's expected outputs on the grid from its states (ys, yds); y_ddot with the
     inputs ``v``, ``F_ext`` given per grid point."""
     return {
         "y": np.array(ys),
@@ -198,7 +198,7 @@ def _plant_outputs(p: core.PlantParams, t: np.ndarray, ys: list[float], yds: lis
 
 
 def plant_case(fmu: Path) -> Case:
-    """PMLMPlant: a voltage profile through zero velocity and a push, Radau reference."""
+    """PMLMPlant: a voltage profile through zero velocity and a push, expected outputs by Radau."""
     opt = RefOptions(0.0, 1.0, 1e-3)
     t = opt.grid()
     # +90 V (above the breakaway voltage R*fs/kf = 44.8 V), reversal to -90 V through
@@ -208,7 +208,7 @@ def plant_case(fmu: Path) -> Case:
         + 90.0 * _cos_ramp(t, 0.70, 0.80)
     f_ext = _pulse(t, 0.85, 0.10, 12.0)
     p = core.PlantParams()
-    ys, yds = _plant_reference(t, v, f_ext, p)
+    ys, yds = _plant_solution(t, v, f_ext, p)
     vh, fh = held(v), held(f_ext)
     ref = _plant_outputs(p, t, ys, yds, vh, fh)
     readme = (
@@ -217,7 +217,7 @@ def plant_case(fmu: Path) -> Case:
         "returns to 0 V at 0.80 s (the carriage sticks); `F_ext` pushes with a 12 N "
         "raised-cosine pulse (0.85-0.95 s), more than the static friction, so the "
         "carriage breaks away from rest and sticks again.\n\n"
-        "Reference: eq (1)-(6) with the FMU's default parameters (Table 1), solved by "
+        "Expected outputs: eq (1)-(6) with the FMU's default parameters (Table 1), solved by "
         f"scipy Radau (rtol {RTOL:g}, atol {ATOL:g}), restarted at every grid point with "
         "the inputs held over the step. The FMU integrates each step with error-controlled "
         "RODAS3 sub-steps (parameters `integrator` = 1, `tolerance`, at most `h_int`), so "
@@ -236,7 +236,7 @@ PLANT_ME_STEPS = ((0.0, 45.0, 0.0), (0.05, 90.0, 0.0), (0.30, -45.0, 0.0), (0.40
 
 def plant_me_case(fmu: Path) -> Case:
     """PMLMPlant (FMI 3.0 Model Exchange): piecewise-constant inputs stepping at input
-    events (a time stamp written twice in ``_in.csv``), Radau reference."""
+    events (a time stamp written twice in ``_in.csv``), expected outputs by Radau."""
     opt = RefOptions(0.0, 1.0, 1e-3)
     t = opt.grid()
     # the level of each grid step [t_k, t_k+1); the steps sit on grid points
@@ -245,7 +245,7 @@ def plant_me_case(fmu: Path) -> Case:
     v = np.array([PLANT_ME_STEPS[i][1] for i in level])
     f_ext = np.array([PLANT_ME_STEPS[i][2] for i in level])
     p = core.PlantParams()
-    ys, yds = _plant_reference(t, v, f_ext, p)
+    ys, yds = _plant_solution(t, v, f_ext, p)
     # y_ddot at t_k after the input event: the inputs of [t_k, t_k+1)
     ref = _plant_outputs(p, t, ys, yds, v, f_ext)
     # _in.csv: the grid, each grid point where a level starts written twice (the level
@@ -269,7 +269,7 @@ def plant_me_case(fmu: Path) -> Case:
         "event, at which fmpy's Model Exchange loop stops its solver and sets the new "
         "value. Between steps the inputs are constant, so it does not matter that fmpy "
         "sets inputs only at output points and events.\n\n"
-        "Reference: eq (1)-(6) with the FMU's default parameters (Table 1), solved by "
+        "Expected outputs: eq (1)-(6) with the FMU's default parameters (Table 1), solved by "
         f"scipy Radau (rtol {RTOL:g}, atol {ATOL:g}) over each output step with that "
         "step's level; the host's own solver (fmpy: CVode BDF at RelTol, absolute "
         "tolerances RelTol times the FMU's nominals 0.01 m and 1 m/s) integrates the "
@@ -309,7 +309,8 @@ def controller_case(fmu: Path, hold: bool = True) -> Case:
         f"bounds ({cp.y_min:g}, {cp.y_max:g}) m, where the transformation of eq (8) makes "
         "x and the voltage large; the trajectory input y_ref is 0.095 sin(2 pi t - 0.1) m with "
         "its derivatives.\n\n"
-        "Reference: `pmlm_model.core.control` (eq 25, with eq 8-12 and the rho of eq 22) with "
+        "Expected outputs: `pmlm_model.core.control` (eq 25, with eq 8-12 and the rho of "
+        "eq 22) with "
         "the FMU's default parameters, "
         + ("on the inputs held over each step: the outputs at t_k "
            "are computed from the inputs of t_k-1 (the controller has direct feedthrough and "
@@ -327,7 +328,7 @@ def trajectory_case(fmu: Path) -> Case:
     rows = [ref_traj.evaluate(float(ti)) for ti in t]
     ref = {name: np.array([r[i] for r in rows])
            for i, name in enumerate(("y_ref", "y_ref_dot", "y_ref_ddot"))}
-    readme = ("No inputs. Reference: `pmlm_model.core.Trajectory` with the FMU's default "
+    readme = ("No inputs. Expected outputs: `pmlm_model.core.Trajectory` with the FMU's default "
               "parameters (the sine 0.1 sin(t/4) of eq (45)) at each grid point.\n")
     return Case("Trajectory", fmu, opt, None, ref, readme)
 
@@ -338,7 +339,7 @@ def disturbance_case(fmu: Path) -> Case:
     t = opt.grid()
     train = core.PulseTrain()
     ref = {"F_ext": np.array([train.force(float(ti)) for ti in t])}
-    readme = ("No inputs. Reference: `pmlm_model.core.PulseTrain` with the FMU's default "
+    readme = ("No inputs. Expected outputs: `pmlm_model.core.PulseTrain` with the FMU's default "
               "parameters: pulses at the paper's push times 7, 9, 11, 13 s with amplitude 0 "
               "(the paper gives no size; scenarios set it), so the output is 0 N.\n")
     return Case("Disturbance", fmu, opt, None, ref, readme)
@@ -406,7 +407,8 @@ def coupling_error(sc: Scenario, t: np.ndarray, continuous: dict[str, np.ndarray
 
 
 def container_case(fmu: Path, sc: Scenario) -> Case:
-    """The container FMU of ``sc``: the monolithic continuous closed loop as reference."""
+    """The container FMU of ``sc``: the monolithic continuous closed loop's outputs
+    expected."""
     from ..analysis import monolithic
     from ..cosim.run.reference_run import closed_loop
     from ..cosim.scenario.fmu_types import FMU_TYPES
@@ -447,10 +449,11 @@ def container_case(fmu: Path, sc: Scenario) -> Case:
         "components and then transfers the connections in order, so the plant integrates "
         "with the controller's voltage held (Gauss-Seidel, zero-order hold). A doStep of "
         f"{step:g} s runs {int(round(step / ex.step))} internal steps.\n\n"
-        "Reference: the monolithic continuous-time closed loop (`pmlm_model.analysis.monolithic`, "
+        "Expected outputs: the monolithic continuous-time closed loop "
+        "(`pmlm_model.analysis.monolithic`, "
         f"scipy Radau rtol {RTOL:g}, atol {ATOL:g}), which has no hold. The container "
         "differs from it by the coupling error. The band fmpy's validate_result applies is "
-        "10 % of each reference signal's range (plus 1 % of the run in time). The export "
+        "10 % of each expected signal's range (plus 1 % of the run in time). The export "
         "replays the container's coupling on `pmlm_model.core` (same step; the plant "
         f"integrated as the plant FMU does, {_INTEGRATOR[plant.integrator]} with h_int = "
         f"{plant.h_int:g} s, tolerance {plant.tolerance:g}) and keeps a variable only if "
@@ -510,7 +513,7 @@ def _readme(case: Case) -> str:
            else "") + "; compare the outputs named in `_ref.csv`.\n\n"
         + case.readme
         + "\nCheck: `pmlm verify <this folder>` (fmpy simulate_fmu at StepSize, then fmpy's "
-        "`validate_result` against the reference; it prints max |difference| per "
+        "`validate_result` against the expected outputs; it prints max |difference| per "
         "variable).\n"
     )
 
@@ -534,7 +537,7 @@ def _write_files(case: Case, d: Path) -> None:
         _write_csv(d / f"{case.model}_in.csv", t, case.inputs)
     elif case.input_rows:
         _write_csv(d / f"{case.model}_in.csv", *case.input_rows)
-    _write_csv(d / f"{case.model}_ref.csv", t, case.reference)
+    _write_csv(d / f"{case.model}_ref.csv", t, case.expected)
     (d / f"{case.model}_ref.opt").write_text(case.opt.text(), encoding="utf-8")
     (d / "README.md").write_text(_readme(case), encoding="utf-8")
 
@@ -558,8 +561,8 @@ def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
     leaves an earlier one as it was.
 
     ``fmi3``: also the FMI 3.0 FMUs (pmlm_model.fmus.builder, fmi="3.0"), under ``fmus/3.0/cs/``
-    and ``fmus/3.0/me/`` (all four each), with the same inputs and references (the Model
-    Exchange controller's without the hold), except the Model Exchange plant's: fmpy's
+    and ``fmus/3.0/me/`` (all four each), with the same inputs and expected outputs (the
+    Model Exchange controller's without the hold), except the Model Exchange plant's: fmpy's
     Model Exchange loop sets inputs only at output points and input events, not at each
     solver right-hand side, so that case steps its inputs at input events
     (``plant_me_case``).

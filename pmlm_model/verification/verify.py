@@ -1,13 +1,14 @@
-"""Verify FMUs against reference results by the FMI Cross-Check rules, with fmpy.
+"""Verify FMUs against their expected outputs by the FMI Cross-Check rules, with fmpy.
 
-``verify(path)`` takes an FMU (with its reference, inputs and options), a cross-check
-model directory (``<Model>/<Model>.fmu``, ``_ref.csv``, ``_in.csv``, ``_ref.opt``) or
+``verify(path)`` takes an FMU (with its expected outputs, inputs and options), a cross-check
+model directory (``<Model>/<Model>.fmu``, ``_ref.csv``: the expected outputs, ``_in.csv``,
+``_ref.opt``) or
 any tree of them. For each model it runs ``fmpy.simulate_fmu`` from StartTime to
 StopTime with StepSize as the communication step and the ``_in.csv`` inputs, then
 compares the outputs with fmpy's ``validate_result`` (a band of 10 % of each
-reference signal's range; a variable fails when more than 10 % of the samples lie
+expected signal's range; a variable fails when more than 10 % of the samples lie
 outside it). It also reports, per variable, the largest |difference| against the
-reference, when it occurs, and the fraction of samples outside the band. In a
+expected outputs, when it occurs, and the fraction of samples outside the band. In a
 cross-check tree a model directory is first checked by fmpy's ``validate_test_fmu``.
 
 It does not care where the FMU came from: ours, a rebuild, another exporter.
@@ -49,7 +50,7 @@ class VerifyError(ValueError):
 
 @dataclass(frozen=True)
 class VariableResult:
-    """One reference variable: the largest deviation and the share outside fmpy's band."""
+    """One expected variable: the largest deviation and the share outside fmpy's band."""
 
     name: str
     max_abs_diff: float
@@ -64,7 +65,7 @@ class VariableResult:
 
 @dataclass
 class ModelResult:
-    """One FMU run against its reference."""
+    """One FMU run against its expected outputs."""
 
     model: str
     fmu: Path
@@ -146,58 +147,60 @@ def _read_opt(path: Path) -> dict[str, float]:
     return read_ref_opt_file(str(path))
 
 
-def _opt_from_reference(ref: np.ndarray) -> dict[str, float]:
-    """Options for a reference without a ``_ref.opt``: its time span and median spacing."""
-    t = ref[ref.dtype.names[0]]
+def _opt_from_expected(expected: np.ndarray) -> dict[str, float]:
+    """Options for expected outputs without a ``_ref.opt``: their time span and median
+    spacing."""
+    t = expected[expected.dtype.names[0]]
     dt = np.diff(t)
     dt = dt[dt > 0]
     return {"StartTime": float(t[0]), "StopTime": float(t[-1]),
             "StepSize": float(np.median(dt)) if dt.size else 0.0, "RelTol": 1e-4}
 
 
-def _compare(result: np.ndarray, ref: np.ndarray, t0: float, t1: float) -> list[VariableResult]:
+def _compare(result: np.ndarray, expected: np.ndarray, t0: float,
+             t1: float) -> list[VariableResult]:
     from fmpy.cross_check import validate_signal
 
     t_res = result[result.dtype.names[0]]
-    t_ref = ref[ref.dtype.names[0]]
-    keep = np.concatenate(([True], np.diff(t_ref) > 0))
+    t_expected = expected[expected.dtype.names[0]]
+    keep = np.concatenate(([True], np.diff(t_expected) > 0))
     window = (t_res >= t0) & (t_res <= t1)
     out = []
-    for name in ref.dtype.names[1:]:
+    for name in expected.dtype.names[1:]:
         if name not in result.dtype.names:
             out.append(VariableResult(name, math.inf, math.nan, math.nan, 1.0))
             continue
-        y, y_ref = result[name].astype(float), ref[name].astype(float)
+        y, y_expected = result[name].astype(float), expected[name].astype(float)
         with warnings.catch_warnings():  # fmpy imports scipy.ndimage.filters (deprecated)
             warnings.simplefilter("ignore", DeprecationWarning)
-            _, _, _, outside = validate_signal(t=t_res, y=y, t_ref=t_ref, y_ref=y_ref,
+            _, _, _, outside = validate_signal(t=t_res, y=y, t_ref=t_expected, y_ref=y_expected,
                                                t_start=t0, t_stop=t1)
-        diff = np.abs(y - np.interp(t_res, t_ref[keep], y_ref[keep]))
+        diff = np.abs(y - np.interp(t_res, t_expected[keep], y_expected[keep]))
         diff = np.where(window, diff, 0.0)
         if diff.size and np.all(np.isfinite(diff)):
             i = int(np.argmax(diff))
             worst, when = float(diff[i]), float(t_res[i])
         else:
             worst, when = math.inf, math.nan
-        out.append(VariableResult(name, worst, when, _band_width(y_ref, t_ref, t0, t1),
+        out.append(VariableResult(name, worst, when, _band_width(y_expected, t_expected, t0, t1),
                                   float(np.mean(outside)) if outside.size else 1.0))
     return out
 
 
-def _band_width(y_ref: np.ndarray, t_ref: np.ndarray, t0: float, t1: float) -> float:
+def _band_width(y_expected: np.ndarray, t_expected: np.ndarray, t0: float, t1: float) -> float:
     """fmpy's vertical half-width: 10 % of the range (of |value| or 0.5 if constant)."""
-    keep = np.concatenate(([True], np.diff(t_ref) > 0))
-    y = np.interp(np.linspace(t0, t1, 1000), t_ref[keep], y_ref[keep])
+    keep = np.concatenate(([True], np.diff(t_expected) > 0))
+    y = np.interp(np.linspace(t0, t1, 1000), t_expected[keep], y_expected[keep])
     lo, hi = float(np.min(y)), float(np.max(y))
     if lo == hi:
         return 0.5 if lo == 0 else abs(lo) * 0.1
     return (hi - lo) * 0.1
 
 
-def verify_model(fmu: str | Path, ref: str | Path, inputs: str | Path | None = None,
+def verify_model(fmu: str | Path, expected: str | Path, inputs: str | Path | None = None,
                  opt: str | Path | None = None, model: str | None = None,
                  problems: list[str] | None = None, fmi_type: str | None = None) -> ModelResult:
-    """Simulate one FMU with fmpy and compare it with ``ref`` (see the module docstring)."""
+    """Simulate one FMU with fmpy and compare it with ``expected`` (see the module docstring)."""
     from fmpy import read_model_description, simulate_fmu
     from fmpy.cross_check import validate_result
     from fmpy.cross_check.validate_vendor_repo import read_csv
@@ -208,9 +211,9 @@ def verify_model(fmu: str | Path, ref: str | Path, inputs: str | Path | None = N
     try:
         md = read_model_description(str(fmu), validate=False)
         names = [v.name for v in md.modelVariables]
-        reference = read_csv(str(ref), variable_names=names)
+        expected = read_csv(str(expected), variable_names=names)
         signals = read_csv(str(inputs), variable_names=names) if inputs else None
-        o = _read_opt(Path(opt)) if opt else _opt_from_reference(reference)
+        o = _read_opt(Path(opt)) if opt else _opt_from_expected(expected)
     except Exception as exc:  # noqa: BLE001 - any unreadable file is a problem to report
         res.problems.append(str(exc))
         res.wall_time_s = time.perf_counter() - wall
@@ -222,7 +225,7 @@ def verify_model(fmu: str | Path, ref: str | Path, inputs: str | Path | None = N
         result = simulate_fmu(
             str(fmu), validate=False, start_time=t0, stop_time=t1,
             output_interval=o["StepSize"] or None, relative_tolerance=o.get("RelTol"),
-            input=signals, output=list(reference.dtype.names[1:]), fmi_type=fmi_type,
+            input=signals, output=list(expected.dtype.names[1:]), fmi_type=fmi_type,
         )
     except Exception as exc:  # noqa: BLE001 - an FMU failure is a verdict, not a crash
         res.error = f"{type(exc).__name__}: {exc}"
@@ -230,8 +233,8 @@ def verify_model(fmu: str | Path, ref: str | Path, inputs: str | Path | None = N
         return res
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
-        res.verdict = validate_result(result=result, reference=reference, t_start=t0, t_stop=t1)
-    res.variables = _compare(result, reference, t0, t1)
+        res.verdict = validate_result(result=result, reference=expected, t_start=t0, t_stop=t1)
+    res.variables = _compare(result, expected, t0, t1)
     res.wall_time_s = time.perf_counter() - wall
     return res
 
@@ -244,31 +247,31 @@ def _verify_dir(d: Path) -> ModelResult:
     problems = validate_test_fmu(str(d)) if layout else []
     inputs = d / f"{name}_in.csv"
     opt = d / f"{name}_ref.opt"
-    ref = d / f"{name}_ref.csv"
-    if not ref.is_file():
-        return ModelResult(name, d / f"{name}.fmu", [*problems, f"{ref} is missing"])
+    expected = d / f"{name}_ref.csv"
+    if not expected.is_file():
+        return ModelResult(name, d / f"{name}.fmu", [*problems, f"{expected} is missing"])
     fmi_type = {"cs": "CoSimulation", "me": "ModelExchange"}[layout[1]] if layout else None
-    return verify_model(d / f"{name}.fmu", ref, inputs if inputs.is_file() else None,
+    return verify_model(d / f"{name}.fmu", expected, inputs if inputs.is_file() else None,
                         opt if opt.is_file() else None, model=name, problems=problems,
                         fmi_type=fmi_type)
 
 
 #: How the messages name the options: the API's keywords (``pmlm verify`` passes its own).
-API_OPTIONS = {"ref": "ref=", "inputs": "inputs=", "opt": "opt="}
+API_OPTIONS = {"expected": "expected=", "inputs": "inputs=", "opt": "opt="}
 
 
-def verify(path: str | Path, ref: str | Path | None = None, inputs: str | Path | None = None,
+def verify(path: str | Path, expected: str | Path | None = None, inputs: str | Path | None = None,
            opt: str | Path | None = None, junit: str | Path | None = None,
            option_names: dict[str, str] | None = None,
            tick: Callable[[str], None] | None = None) -> VerifyReport:
     """Verify an FMU, a cross-check model directory or every model of a tree.
 
-    For an FMU file, ``ref`` (and ``inputs``/``opt`` if it has them) default to the
+    For an FMU file, ``expected`` (and ``inputs``/``opt`` if it has them) default to the
     files next to it named by the cross-check rules (``<stem>_ref.csv`` ...);
-    without an options file the reference's time span and spacing are used.
+    without an options file the expected outputs' time span and spacing are used.
     ``junit``: also write a JUnit XML file (one test suite per model, one test case
     per variable). Raises VerifyError if nothing to verify is found; its message names
-    the options as ``option_names`` says (default API_OPTIONS: ``ref=``). ``tick``: called
+    the options as ``option_names`` says (default API_OPTIONS: ``expected=``). ``tick``: called
     with the model directory's name after each one of a tree (a progress bar).
     """
     names = {**API_OPTIONS, **(option_names or {})}
@@ -277,20 +280,22 @@ def verify(path: str | Path, ref: str | Path | None = None, inputs: str | Path |
         if path.suffix.lower() != ".fmu":
             raise VerifyError(f"{path} is not an FMU (.fmu)")
         base = path.with_suffix("")
-        ref_given = bool(ref)
-        ref = Path(ref) if ref else Path(f"{base}_ref.csv")
-        if not ref.is_file():
-            given = "given" if ref_given else "the default"
-            raise VerifyError(f"no reference for {path}: {ref} ({given}) does not exist; give "
-                              f"the reference CSV with {names['ref']}")
+        expected_given = bool(expected)
+        expected = Path(expected) if expected else Path(f"{base}_ref.csv")
+        if not expected.is_file():
+            given = "given" if expected_given else "the default"
+            raise VerifyError(f"no expected outputs for {path}: {expected} ({given}) does not "
+                              f"exist; give the expected-outputs CSV with "
+                              f"{names['expected']}")
         if inputs is None and Path(f"{base}_in.csv").is_file():
             inputs = Path(f"{base}_in.csv")
         if opt is None and Path(f"{base}_ref.opt").is_file():
             opt = Path(f"{base}_ref.opt")
-        models = [verify_model(path, ref, inputs, opt)]
+        models = [verify_model(path, expected, inputs, opt)]
     else:
-        if ref or inputs or opt:
-            given = [names[k] for k, v in (("ref", ref), ("inputs", inputs), ("opt", opt)) if v]
+        if expected or inputs or opt:
+            given = [names[k] for k, v in (("expected", expected), ("inputs", inputs),
+                                           ("opt", opt)) if v]
             verb = "goes" if len(given) == 1 else "go"
             raise VerifyError(f"{' and '.join(given)} {verb} with an FMU file, not a directory "
                               f"({path}): a model directory holds its own <Model>_ref.csv, "
