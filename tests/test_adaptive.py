@@ -130,7 +130,7 @@ def test_implicit_iteration_ends_once_the_states_are_settled(fmus, monkeypatch) 
     """The secant iteration ends when what is left of it moves y, y_dot by at most a tenth
     of the tolerance (ImplicitStep.KAPPA), not only at the residual test: far fewer
     evaluations for the same steps and the same distance to the monolithic reference."""
-    from pmlm_model.cosim.algorithms.adaptive import ImplicitStep
+    from pmlm_model.cosim.algorithms.implicit import ImplicitStep
     from pmlm_model.cosim.run.master import run_scenario
     from pmlm_model.cosim.run.reference_run import attach_reference_dy, run_reference
 

@@ -1,9 +1,10 @@
-"""The second-order implicit coupling, "implicit2" (docs/design.md, section
-"Co-simulation algorithms").
+"""The implicit couplings, "implicit" and "implicit2" (docs/design.md, section
+"Co-simulation algorithms"), on the frame of adaptive.py.
 
-``ImplicitStep`` (adaptive.py) holds the coupling unknowns (the controller's v) at
-their end-of-step value over a step: a backward zero-order hold, first order. Here
-an FMU that declares canInterpolateInputs and integrates its inputs over a step (its
+``ImplicitStep`` ("implicit") holds the coupling unknowns (the controller's v) at
+their end-of-step value over a step: a backward zero-order hold, first order, so that
+a stiff loop stays stable at steps far above ``h_stable``. ``TrapezoidalStep``
+("implicit2"): an FMU that declares canInterpolateInputs and integrates its inputs over a step (its
 connected outputs depend on no input: the plant) sees each connected input vary
 linearly from its value at t to its value at t + h (fmi2SetRealInputDerivatives,
 order 1: the trapezoidal coupling). The unknowns are still the end-of-step values
@@ -48,10 +49,170 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from ..engine.coupling import States, gauss_seidel_step, ramp_step
+from ..engine.coupling import States, gauss_seidel_step, ramp_step, restore
 from ..engine.plan import Plan, Port, Signal
 from ..engine.recorder import Recorder
-from .adaptive import GROW, SAFETY, ImplicitStep
+from ..errors import FMUCallError, RunFailure
+from .adaptive import GROW, SAFETY, AdaptiveStep, error_norm
+
+
+def _partition(plan: Plan) -> tuple[list[Port], list[Port]]:
+    """(loop, sources) in Gauss-Seidel order: the ports the coupling unknowns reach
+    through the connections (they are re-stepped in every iteration), and the rest
+    (stepped once per trial step)."""
+    links = {id(buf) for buf, _ in plan.feedthrough}
+    start = {p.name for p in plan.ports if id(p.out_buf) in links}
+    sources_of = {p.name: {q.name for q in plan.ports
+                           if any(src is q.out_buf for _, src, _ in p.links)}
+                  for p in plan.ports}
+    reached: set[str] = set()
+    frontier = {n for n, srcs in sources_of.items() if srcs & start}
+    while frontier:
+        reached |= frontier
+        frontier = {n for n, srcs in sources_of.items() if srcs & reached} - reached
+    loop = [p for p in plan.order if p.name in reached | start]
+    return loop, [p for p in plan.order if p.name not in reached | start]
+
+
+class ImplicitStep(AdaptiveStep):
+    """The "implicit" algorithm: the feedthrough outputs held over a step (the
+    controller's v) are solved for their end-of-step values, u = G(u), by a secant
+    iteration per coupling variable with rollback (G: restore the instances the
+    unknowns reach, hold u, one Gauss-Seidel step of them, read the feedthrough
+    outputs again). This is a backward-Euler coupling: stable for steps far beyond
+    ``h_stable``. Instances the unknowns do not reach (the trajectory, the
+    disturbance) are stepped once per trial step, before the others.
+
+    Error estimate (embedded, no step doubling): the first evaluation G(u0), with
+    u0 the outputs at the step start, is the explicit Gauss-Seidel step. Forward
+    and backward zero-order holds err by about the same amount in opposite
+    directions, so their difference is a (conservative) estimate of the coupling
+    error of the step.
+
+    The iteration starts from the explicit point with the secant slope of the
+    previous step (so that its first correction is a Newton step already), and
+    ends (``_converged``) when the residual is below ``RTOL`` (1 + |u|) (for the
+    controller's voltage, 1e-6 V per volt), or as soon as what is left of it would
+    move the coupled states by at most ``KAPPA`` of the tolerance: beyond that,
+    iterating changes the states by less than the step control ignores.
+    """
+
+    implicit = True
+    #: Secant iterations per step, and the relative residual that ends them.
+    MAX_ITER, RTOL = 12, 1e-6
+    #: What the iteration may leave of the coupled states, in the error norm (the step
+    #: control accepts up to 1): a tenth of the tolerance.
+    KAPPA = 0.1
+
+    def __call__(self, plan: Plan, rec: Recorder,
+                 progress: Callable[[int], None] | None) -> int:
+        self.links = plan.feedthrough
+        self.loop, self.sources = _partition(plan)
+        self.slopes: list[float | None] = [None] * len(self.links)
+        self._states = plan.state_outputs
+        self._tol = (plan.experiment.tolerance, plan.experiment.abs_tolerance)
+        #: (unknowns, residual, coupled states) of each evaluation of this trial
+        self._history: list[tuple[list[float], list[float], list[float]]] = []
+        return super().__call__(plan, rec, progress)
+
+    def _trial(self, states: list[Signal], saved: States, t: float, h: float,
+               rtol: float, atol: float) -> float:
+        self._begin(t, h)
+        self._history = []
+        if not self.links:
+            self._step(self.order, t, h)
+            return 0.0
+        self._step(self.sources, t, h)
+        u0 = self._predict([buf[i] for buf, i in self.links], t, h)
+        r0 = self._residual(saved, u0, t, h, False)
+        explicit = [buf[i] for buf, i in states]
+        if self._converged(r0, u0):
+            return 0.0
+        u1 = [a - q / m if m else a + 1e-6 * (1.0 + abs(a))
+              for a, q, m in zip(u0, r0, self._initial_slopes(h))]
+        u1, r1 = self._damped(saved, u0, u1, t, h)
+        for _ in range(self.MAX_ITER):
+            if self._converged(r1, u1):
+                return error_norm(explicit, states, rtol, atol)
+            self.slopes = [(q1 - q0) / (a1 - a0) if a1 != a0 and q1 != q0 else 1.0
+                           for a0, a1, q0, q1 in zip(u0, u1, r0, r1)]
+            u2 = [a - q / m for a, q, m in zip(u1, r1, self.slopes)]
+            u0, r0 = u1, r1
+            u1, r1 = self._damped(saved, u0, u2, t, h)
+        raise FMUCallError(_not_converged(self.order[-1].name, t, r1))
+
+    def _begin(self, t: float, h: float) -> None:
+        """Before a trial step from t (hook of the second-order coupling)."""
+
+    def _step(self, ports: list[Port], t: float, h: float) -> None:
+        """One Gauss-Seidel step of ``ports`` that may be rolled back."""
+        gauss_seidel_step(ports, t, h, True)
+
+    def _predict(self, u: list[float], t: float, h: float) -> list[float]:
+        """The first guess of the unknowns from their values at t: held."""
+        return u
+
+    def _initial_slopes(self, h: float) -> list[float | None]:
+        """The residual slopes to start a step of h with: the last secant slopes."""
+        return self.slopes
+
+    def _converged(self, r: list[float], u: list[float]) -> bool:
+        """The residual is below ``RTOL`` (1 + |u|), or what is left of the iteration
+        moves the coupled states by at most ``KAPPA`` in the error norm. From the last
+        two evaluations (u0, x0), (u1, x1): the states move by about
+        |x1 - x0| |du / (u1 - u0)| for a change du of the unknowns, and what the secant
+        would still change, r1 over the residual's slope (>= 1 in the loop here), is at
+        most |r1|: the test is |x1 - x0| max |r1 / (u1 - u0)| <= KAPPA."""
+        if all(abs(q) <= self.RTOL * (1.0 + abs(a)) for q, a in zip(r, u)):
+            return True
+        if len(self._history) < 2:
+            return False
+        (u0, r0, x0), (u1, r1, x1) = self._history[-2], self._history[-1]
+        left = 0.0
+        for a0, a1, q1 in zip(u0, u1, r1):
+            if a0 == a1:
+                return False
+            left = max(left, abs(q1 / (a1 - a0)))
+        moved = error_norm(x0, [(x1, k) for k in range(len(x1))], *self._tol)
+        if moved * left > self.KAPPA:
+            return False
+        # keep the secant slopes current for the next step (the loop would have)
+        self.slopes = [(q1 - q0) / (a1 - a0) if a1 != a0 and q1 != q0 else 1.0
+                       for a0, a1, q0, q1 in zip(u0, u1, r0, r1)]
+        return True
+
+    def _residual(self, saved: States, u: list[float], t: float, h: float,
+                  rewind: bool) -> list[float]:
+        """u - G(u): hold u over the step of the loop instances, read the unknowns."""
+        if rewind:  # the step below reads its inputs from the buffers: no read needed
+            restore(self.loop, saved, t, read=False)
+        for (buf, i), val in zip(self.links, u):
+            buf[i] = val
+        self._step(self.loop, t, h)
+        self.iterations += 1
+        r = [a - buf[i] for a, (buf, i) in zip(u, self.links)]
+        self._history.append((u, r, [buf[i] for buf, i in self._states]))
+        return r
+
+    def _damped(self, saved: States, u_prev: list[float], u_new: list[float],
+                t: float, h: float) -> tuple[list[float], list[float]]:
+        """Evaluate at u_new; on a discarded step (a bound left) halve the update."""
+        for _ in range(6):
+            try:
+                return u_new, self._residual(saved, u_new, t, h, True)
+            except FMUCallError as exc:
+                if exc.error.status != "discard":
+                    raise
+                u_new = [0.5 * (a + b) for a, b in zip(u_prev, u_new)]
+        return u_new, self._residual(saved, u_new, t, h, True)
+
+
+def _not_converged(instance: str, t: float, r: list[float]) -> RunFailure:
+    return RunFailure(instance, "implicit coupling", t, "discard",
+                    f"the secant iteration did not converge (residual {max(map(abs, r)):.3g})")
+
+
+__all__ = ["AdaptiveStep", "ImplicitStep"]
 
 
 class _Rates:

@@ -14,9 +14,9 @@ from typing import Any
 
 from ..errors import ScenarioError
 from ..scenario.scenario_file import Experiment
-from .adaptive import AdaptiveStep, ImplicitStep
+from .adaptive import AdaptiveStep
 from .fixed_step import FixedStep
-from .implicit import TrapezoidalStep
+from .implicit import ImplicitStep, TrapezoidalStep
 
 
 @dataclass(frozen=True)
