@@ -18,7 +18,7 @@ from pmlm_model.cosim.engine.coupling import gauss_seidel_step, restore, save, s
 from pmlm_model.cosim.engine.plan import compile_plan
 from pmlm_model.cosim.engine.system import System
 from pmlm_model.cosim.errors import FMUCallError
-from pmlm_model.cosim.fmi.cs_instance import Slave
+from pmlm_model.cosim.fmi.cs_instance import CSInstance
 from pmlm_model.cosim.run.master import run_scenario
 from pmlm_model.cosim.scenario.scenario_file import load_scenario
 
@@ -38,9 +38,10 @@ class Contract:
 @pytest.fixture()
 def contract(monkeypatch) -> Contract:
     seen = Contract()
-    instantiate, get_state, set_state = Slave.instantiate, Slave.get_state, Slave.set_state
+    instantiate, get_state = CSInstance.instantiate, CSInstance.get_state
+    set_state = CSInstance.set_state
 
-    def keeping_instantiate(self: Slave) -> None:
+    def keeping_instantiate(self: CSInstance) -> None:
         instantiate(self)
         self.promised = -float("inf")
         self.saved_at = {}
@@ -54,23 +55,23 @@ def contract(monkeypatch) -> Contract:
 
         self.do_step = do_step
 
-    def keeping_get_state(self: Slave, t: float):
+    def keeping_get_state(self: CSInstance, t: float):
         state = get_state(self, t)
         self.saved_at[id(state)] = t
         return state
 
-    def keeping_set_state(self: Slave, state, t: float) -> None:
+    def keeping_set_state(self: CSInstance, state, t: float) -> None:
         saved = self.saved_at[id(state)]
         if saved < self.promised:
             seen.refused.append(f"{self.name}: state of t = {saved} after a promise at "
                                 f"t = {self.promised}")
-            self.check("fmi2SetFMUstate", 3, t)  # fmi2Error
+            self.raise_on_error("fmi2SetFMUstate", 3, t)  # fmi2Error
         seen.restores += 1
         set_state(self, state, t)
 
-    monkeypatch.setattr(Slave, "instantiate", keeping_instantiate)
-    monkeypatch.setattr(Slave, "get_state", keeping_get_state)
-    monkeypatch.setattr(Slave, "set_state", keeping_set_state)
+    monkeypatch.setattr(CSInstance, "instantiate", keeping_instantiate)
+    monkeypatch.setattr(CSInstance, "get_state", keeping_get_state)
+    monkeypatch.setattr(CSInstance, "set_state", keeping_set_state)
     return seen
 
 

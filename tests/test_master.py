@@ -42,7 +42,7 @@ def test_gauss_seidel_order_follows_the_connections(fmus) -> None:
     sc = load_scenario(CASE.parent.parent.parent / "scenarios" / "paper_exp_sine_constrained.toml")
     system = System(sc, fmus)
     try:
-        order = gauss_seidel_order(sc, system.slaves)
+        order = gauss_seidel_order(sc, system.instances)
     finally:
         system.close()
     # the controller's v depends directly on y and y_ref: their sources come first

@@ -186,9 +186,9 @@ for n, p in stock.items():
     with zipfile.ZipFile(p) as zf:
         assert zf.read(f"binaries/linux64/{n}.so") == stock_bin.read_bytes()
 from fmpy import extract
-from pmlm_model.cosim.fmi.cs_instance import FmuLog, Slave
+from pmlm_model.cosim.fmi.cs_instance import FmuLog, CSInstance
 log = FmuLog()
-print("reuse_states", *(Slave("p", "PMLMPlant", f["PMLMPlant"], extract(str(f["PMLMPlant"])),
+print("reuse_states", *(CSInstance("p", "PMLMPlant", f["PMLMPlant"], extract(str(f["PMLMPlant"])),
                               log).reuse_states for f in (fmus, stock)), flush=True)
 for name, stop in (("quickstart", 0.2), ("paper_exp_step_constrained", 0.1)):
     sc = load_scenario(Path(sys.argv[4]) / f"{name}.toml").with_overrides(stop=stop)

@@ -151,8 +151,8 @@ class _Var:
         self.valueReference, self.type, self.variability = vr, type_, variability
 
 
-class _Slave:
-    """Just enough of cosim.fmi.cs_instance.Slave for the Feeder: what it sets, and when."""
+class _Instance:
+    """Just enough of cosim.fmi.cs_instance.CSInstance for the Feeder: what it sets, and when."""
 
     def __init__(self):
         self.vars = {"u": _Var(1, "Real", "continuous"), "d": _Var(2, "Real", "discrete"),
@@ -174,7 +174,7 @@ class _Slave:
     def set_value(self, name, value, t):
         self.calls.append((t, name, value))
 
-    def check(self, call, status, t):
+    def raise_on_error(self, call, status, t):
         raise AssertionError((call, status, t))
 
 
@@ -185,9 +185,9 @@ def test_the_feeder_interpolates_continuous_inputs_and_holds_the_others():
 
     from pmlm_model.cosim.engine.inputs import Feeder, InputFile, InputSignal
 
-    slave = _Slave()
+    instance = _Instance()
     steps = []
-    port = SimpleNamespace(slave=slave, do_step=lambda t, h, p: steps.append(t) or 0)
+    port = SimpleNamespace(instance=instance, do_step=lambda t, h, p: steps.append(t) or 0)
     plan = SimpleNamespace(port=lambda name: port)
     time = (0.0, 1.0)
     inputs = InputFile("in.csv", time, tuple(
@@ -195,10 +195,10 @@ def test_the_feeder_interpolates_continuous_inputs_and_holds_the_others():
         (("u", (0.0, 10.0)), ("d", (0.0, 10.0)), ("n", (1.0, 5.0)), ("b", (0.0, 1.0)))))
     feeder = Feeder(inputs, plan)
     for t in (0.0, 0.25, 1.0):
-        slave.now = t
+        instance.now = t
         port.do_step(t, 0.25, 1)
     assert steps == [0.0, 0.25, 1.0]
-    at = {(t, n): v for t, n, v in slave.calls}
+    at = {(t, n): v for t, n, v in instance.calls}
     assert at[(0.25, "u")] == 2.5 and at[(0.25, "d")] == 0.0
     assert at[(0.25, "n")] == 1.0 and at[(0.25, "b")] == 0.0
     assert at[(1.0, "d")] == 10.0 and at[(1.0, "n")] == 5.0 and at[(1.0, "b")] == 1.0

@@ -227,10 +227,10 @@ class _Rates:
         self.values = (ctypes.c_double * n)()
 
     def read(self, t: float) -> Any:
-        slave = self.port.slave
-        if (status := slave.get_output_derivatives(self.vr, self.n, self.orders,
+        instance = self.port.instance
+        if (status := instance.get_output_derivatives(self.vr, self.n, self.orders,
                                                    self.values)) > 1:
-            slave.check("fmi2GetRealOutputDerivatives", status, t)
+            instance.raise_on_error("fmi2GetRealOutputDerivatives", status, t)
         return self.values
 
 
@@ -255,10 +255,10 @@ class _Feed:
             if vals is None:
                 vals = read[id(rates)] = rates.read(t)
             self.values[k] = vals[i]
-        slave = self.port.slave
-        if (status := slave.set_input_derivatives(self.vr, self.n, self.orders,
+        instance = self.port.instance
+        if (status := instance.set_input_derivatives(self.vr, self.n, self.orders,
                                                   self.values)) > 1:
-            slave.check("fmi2SetRealInputDerivatives", status, t)
+            instance.raise_on_error("fmi2SetRealInputDerivatives", status, t)
 
 
 class TrapezoidalStep(ImplicitStep):
@@ -292,7 +292,7 @@ class TrapezoidalStep(ImplicitStep):
             port = owners[id(buf)]
             dests = [p.name for p in plan.ports for _, src, k in p.links
                      if src is buf and k == i]
-            if not port.slave.max_output_order or not set(dests) <= ramped:
+            if not port.instance.max_output_order or not set(dests) <= ramped:
                 self.unknown_rates.append(None)  # predicted held: a first-order estimate
                 continue
             if port.name not in rate_of:
@@ -338,7 +338,7 @@ class TrapezoidalStep(ImplicitStep):
         per_source: dict[str, tuple[Port, list[int], list[int]]] = {}
         for j, src, i in port.links:
             s = owners[id(src)]
-            if s.slave.max_output_order:
+            if s.instance.max_output_order:
                 entry = per_source.setdefault(s.name, (s, [], []))
                 entry[1].append(j)
                 entry[2].append(i)
@@ -378,7 +378,7 @@ class TrapezoidalStep(ImplicitStep):
                 for (j, _, _), a in zip(p.links, self.starts[p.name]):
                     buf[j] = a
                 if (status := p.set_inputs()) > 1:
-                    p.slave.check("fmi2SetReal", status, t)
+                    p.instance.raise_on_error("fmi2SetReal", status, t)
             for feed in self.feeds:
                 feed.pass_on(t)
             read: dict[int, Any] = {}

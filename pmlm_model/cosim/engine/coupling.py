@@ -57,13 +57,13 @@ def ramp_step(ports: Sequence[Port], t: float, h: float, starts: dict[str, list[
                     buf[j] = a
                     rates[j] = (src[i] - a) / h
             if (status := port.set_inputs()) > 1:
-                port.slave.check("fmi2SetReal", status, t)
+                port.instance.raise_on_error("fmi2SetReal", status, t)
             if start is not None and (status := port.set_rates()) > 1:
-                port.slave.check("fmi2SetRealInputDerivatives", status, t)
+                port.instance.raise_on_error("fmi2SetRealInputDerivatives", status, t)
         if (status := port.do_step(t, h, no_prior)) > 1:
-            port.slave.check("fmi2DoStep", status, t)
+            port.instance.raise_on_error("fmi2DoStep", status, t)
         if (status := port.read_step()) > 1:
-            port.slave.check("fmi2GetReal", status, t_end)
+            port.instance.raise_on_error("fmi2GetReal", status, t_end)
 
 
 def jacobi_step(ports: Sequence[Port], t: float, h: float, may_roll_back: bool) -> None:
@@ -75,13 +75,13 @@ def jacobi_step(ports: Sequence[Port], t: float, h: float, may_roll_back: bool) 
             buf[j] = src[i]
     for port in ports:
         if port.links and (status := port.set_inputs()) > 1:
-            port.slave.check("fmi2SetReal", status, t)
+            port.instance.raise_on_error("fmi2SetReal", status, t)
         if (status := port.do_step(t, h, no_prior)) > 1:
-            port.slave.check("fmi2DoStep", status, t)
+            port.instance.raise_on_error("fmi2DoStep", status, t)
     t_end = t + h
     for port in ports:
         if (status := port.read_step()) > 1:
-            port.slave.check("fmi2GetReal", status, t_end)
+            port.instance.raise_on_error("fmi2GetReal", status, t_end)
 
 
 def settle(plan: Plan, t: float) -> None:
@@ -92,34 +92,34 @@ def settle(plan: Plan, t: float) -> None:
         for j, src, i in port.links:
             buf[j] = src[i]
         if port.links and (status := port.set_inputs()) > 1:
-            port.slave.check("fmi2SetReal", status, t)
+            port.instance.raise_on_error("fmi2SetReal", status, t)
         if (status := port.read_all()) > 1:
-            port.slave.check("fmi2GetReal", status, t)
+            port.instance.raise_on_error("fmi2GetReal", status, t)
 
 
 def read_all(plan: Plan, t: float) -> None:
     """Read every output of every port (a step reads only what it needs), to record."""
     for port in plan.ports:
         if port.n_step < port.n_out and (status := port.read_all()) > 1:
-            port.slave.check("fmi2GetReal", status, t)
+            port.instance.raise_on_error("fmi2GetReal", status, t)
 
 
 def save(ports: Sequence[Port], t: float) -> States:
     """fmi2GetFMUstate of ``ports`` at time t; free them with ``free``."""
-    return {port.name: port.slave.get_state(t) for port in ports}
+    return {port.name: port.instance.get_state(t) for port in ports}
 
 
 def restore(ports: Sequence[Port], states: States, t: float, read: bool = True) -> None:
     """fmi2SetFMUstate of ``ports`` to their ``states`` of time t; then (``read``)
     read the outputs a step needs again."""
     for port in ports:
-        port.slave.set_state(states[port.name], t)
+        port.instance.set_state(states[port.name], t)
     if read:
         for port in ports:
             if (status := port.read_step()) > 1:
-                port.slave.check("fmi2GetReal", status, t)
+                port.instance.raise_on_error("fmi2GetReal", status, t)
 
 
 def free(ports: Sequence[Port], states: States) -> None:
     for port in ports:
-        port.slave.free_state(states[port.name])
+        port.instance.free_state(states[port.name])

@@ -229,34 +229,34 @@ class Feeder:
         by_port: dict[str, list[int]] = {}
         for k, s in enumerate(inputs.signals):
             port = plan.port(s.instance)
-            var = port.slave.vars[s.variable]
+            var = port.instance.vars[s.variable]
             self._held.append(not (var.type == "Real" and var.variability == "continuous"))
-            self.units[self.names[k]] = port.slave.unit(s.variable)
+            self.units[self.names[k]] = port.instance.unit(s.variable)
             by_port.setdefault(s.instance, []).append(k)
         self._setters: list[Callable[[float], int]] = []
         for name, ks in by_port.items():
             port = plan.port(name)
             setter = self._setter(port, ks)
             self._setters.append(setter)
-            port.do_step = _fed(setter, port.do_step, port.slave.check)
+            port.do_step = _fed(setter, port.do_step, port.instance.raise_on_error)
 
     def _setter(self, port, ks: list[int]) -> Callable[[float], None]:
         """A function of t that sets the inputs ``ks`` of ``port`` (checks the status)."""
         time, sigs, held = self.inputs.time, self.inputs.signals, self._held
-        slave = port.slave
-        real = [k for k in ks if slave.vars[sigs[k].variable].type == "Real"]
+        instance = port.instance
+        real = [k for k in ks if instance.vars[sigs[k].variable].type == "Real"]
         other = [k for k in ks if k not in real]
-        vr = (ctypes.c_uint * len(real))(*(slave.vr(sigs[k].variable) for k in real))
+        vr = (ctypes.c_uint * len(real))(*(instance.vr(sigs[k].variable) for k in real))
         buf = (ctypes.c_double * len(real))()
         n = len(real)
 
         def set_inputs(t: float) -> None:
             for j, k in enumerate(real):
                 buf[j] = value_at(time, sigs[k].values, t, held[k])
-            if n and (status := slave.set_real(vr, n, buf)) > 1:
-                slave.check("fmi2SetReal", status, t)
+            if n and (status := instance.set_real(vr, n, buf)) > 1:
+                instance.raise_on_error("fmi2SetReal", status, t)
             for k in other:
-                slave.set_value(sigs[k].variable, value_at(time, sigs[k].values, t, True), t)
+                instance.set_value(sigs[k].variable, value_at(time, sigs[k].values, t, True), t)
 
         return set_inputs
 

@@ -33,7 +33,7 @@ Signal = tuple[Any, int]
 class Port:
     """One FMU instance as a step sees it."""
 
-    slave: CSInstance
+    instance: CSInstance
     name: str
     #: (input position, source output buffer, position there), one per connected input
     links: tuple[tuple[int, Any, int], ...]
@@ -106,16 +106,16 @@ class Plan:
     def units(self) -> dict[str, str]:
         """``instance.output`` -> unit, in the recorder's column order (each instance's
         Real outputs in modelDescription order)."""
-        return {f"{p.name}.{o}": p.slave.unit(o) for p in self.ports for o in p.slave.outputs}
+        return {f"{p.name}.{o}": p.instance.unit(o) for p in self.ports for o in p.instance.outputs}
 
 
-def gauss_seidel_order(sc: Scenario, slaves: dict[str, CSInstance]) -> list[str]:
+def gauss_seidel_order(sc: Scenario, instances: dict[str, CSInstance]) -> list[str]:
     """Instance names ordered by the connections: a source before a destination whose
     connected outputs depend directly on that input (ModelStructure); scenario order
     otherwise (and to break a loop)."""
     used = {(c.src, c.src_var) for c in sc.connections}
-    deps: dict[str, set[str]] = {n: set() for n in slaves}
-    for n, s in slaves.items():
+    deps: dict[str, set[str]] = {n: set() for n in instances}
+    for n, s in instances.items():
         feed = set()
         for u in s.md.outputs:
             if (n, u.variable.name) in used:
@@ -127,19 +127,19 @@ def gauss_seidel_order(sc: Scenario, slaves: dict[str, CSInstance]) -> list[str]
             if c.dst == n and c.dst_var in feed and c.src != n:
                 deps[n].add(c.src)
     order: list[str] = []
-    names = list(slaves)
+    names = list(instances)
     while len(order) < len(names):
         ready = [n for n in names if n not in order and deps[n] <= set(order)]
         order.append(ready[0] if ready else next(n for n in names if n not in order))
     return order
 
 
-def _coupled_outputs(sc: Scenario, slaves: dict[str, CSInstance],
+def _coupled_outputs(sc: Scenario, instances: dict[str, CSInstance],
                      ports: dict[str, Port], feedthrough: bool) -> list[Signal]:
     """Connected outputs that depend on inputs (``feedthrough``) or on none (states)."""
     used = {(c.src, c.src_var) for c in sc.connections}
     out = []
-    for name, s in slaves.items():
+    for name, s in instances.items():
         p = ports[name]
         for u in s.md.outputs:
             var = u.variable.name
@@ -153,14 +153,14 @@ def compile_plan(sc: Scenario, system: System, variable_step: bool,
                  uses_h_stable: bool) -> Plan:
     """The plan of an initialised system under an algorithm with these traits (read
     from the registry, registry.py, by the caller)."""
-    slaves = system.slaves
+    instances = system.instances
     step_outputs = {(c.src, c.src_var) for c in sc.connections}
     if sc.checks.signal:
         step_outputs.add(tuple(sc.checks.signal.split(".", 1)))
     if uses_h_stable:
-        step_outputs |= {(n, "h_stable") for n, s in slaves.items() if "h_stable" in s.outputs}
+        step_outputs |= {(n, "h_stable") for n, s in instances.items() if "h_stable" in s.outputs}
     ports: dict[str, Port] = {}
-    for name, s in slaves.items():  # outputs first: the links point into their buffers
+    for name, s in instances.items():  # outputs first: the links point into their buffers
         first = [o for o in s.outputs if (name, o) in step_outputs]
         order = first + [o for o in s.outputs if (name, o) not in step_outputs]
         out_index = {o: i for i, o in enumerate(order)}
@@ -168,7 +168,7 @@ def compile_plan(sc: Scenario, system: System, variable_step: bool,
         out_vr = (ctypes.c_uint * n_out)(*(s.vr(o) for o in order))
         out_buf = (ctypes.c_double * n_out)()
         ports[name] = Port(
-            slave=s, name=name, links=(), in_vr=None, in_buf=None, out_vr=out_vr,
+            instance=s, name=name, links=(), in_vr=None, in_buf=None, out_vr=out_vr,
             out_buf=out_buf, n_out=n_out,
             n_step=n_step, out_index=out_index,
             column_index=[out_index[o] for o in s.outputs],
@@ -179,25 +179,25 @@ def compile_plan(sc: Scenario, system: System, variable_step: bool,
     for name, p in ports.items():
         conns = [c for c in sc.connections if c.dst == name]
         n_in = len(conns)
-        p.in_vr = (ctypes.c_uint * n_in)(*(p.slave.vr(c.dst_var) for c in conns))
+        p.in_vr = (ctypes.c_uint * n_in)(*(p.instance.vr(c.dst_var) for c in conns))
         p.in_buf = (ctypes.c_double * n_in)()
         p.links = tuple((j, ports[c.src].out_buf, ports[c.src].out_index[c.src_var])
                         for j, c in enumerate(conns))
         if n_in:
-            p.set_inputs = p.slave.bind("fmi2SetReal", p.in_vr, n_in, p.in_buf)
-            if p.slave.can_interpolate:
+            p.set_inputs = p.instance.bind("fmi2SetReal", p.in_vr, n_in, p.in_buf)
+            if p.instance.can_interpolate:
                 p.rate_buf = (ctypes.c_double * n_in)()
-                p.set_rates = p.slave.bind("fmi2SetRealInputDerivatives", p.in_vr, n_in,
+                p.set_rates = p.instance.bind("fmi2SetRealInputDerivatives", p.in_vr, n_in,
                                            (ctypes.c_int * n_in)(*[1] * n_in), p.rate_buf)
     ex = sc.experiment
     plan = Plan(
         experiment=ex,
         ports=list(ports.values()),
-        order=[ports[n] for n in gauss_seidel_order(sc, slaves)],
+        order=[ports[n] for n in gauss_seidel_order(sc, instances)],
         grid=output_grid(ex, variable_step),
         bound=None,
-        state_outputs=_coupled_outputs(sc, slaves, ports, feedthrough=False),
-        feedthrough=_coupled_outputs(sc, slaves, ports, feedthrough=True),
+        state_outputs=_coupled_outputs(sc, instances, ports, feedthrough=False),
+        feedthrough=_coupled_outputs(sc, instances, ports, feedthrough=True),
         h_stable=[(p.out_buf, p.out_index["h_stable"]) for p in ports.values()
                   if uses_h_stable and "h_stable" in p.out_index],
     )

@@ -31,12 +31,12 @@ def check_names(sc: Scenario, instances: dict) -> None:
 
 
 class System:
-    """The FMU instances (``slaves``, scenario order) of a scenario and their log."""
+    """The FMU instances (``instances``, scenario order) of a scenario and their log."""
 
     def __init__(self, sc: Scenario, fmu_paths: dict[str, Path]) -> None:
         self.sc = sc
         self.log = FmuLog()
-        self.slaves: dict[str, CSInstance] = {}
+        self.instances: dict[str, CSInstance] = {}
         unzipped: dict[str, str] = {}
         for inst in sc.fmus.values():
             if inst.type not in fmu_paths:
@@ -47,16 +47,16 @@ class System:
                 check_fmu_file(path)
                 unzipped[inst.type] = unpacked(path)
             try:
-                self.slaves[inst.name] = CSInstance(inst.name, inst.type, path,
+                self.instances[inst.name] = CSInstance(inst.name, inst.type, path,
                                                unzipped[inst.type], self.log)
             except Exception as exc:  # noqa: BLE001 - fmpy raises plain Exception
                 raise FmuFileError(path, f"loading its binary failed: {exc}") from None
-        check_names(self.sc, self.slaves)
+        check_names(self.sc, self.instances)
 
     def initialize(self, start: float, stop: float) -> None:
         """Instantiate every instance, set its parameters, initialise it (FMI 2.0
         initialisation mode); errors carry the time ``start``."""
-        for s in self.slaves.values():
+        for s in self.instances.values():
             s.instantiate()
             for p, v in self.sc.fmus[s.name].parameters.items():
                 s.set_value(p, v, start)
@@ -64,5 +64,5 @@ class System:
 
     def close(self) -> None:
         """Terminate and free every instance (errors ignored)."""
-        for s in self.slaves.values():
+        for s in self.instances.values():
             s.close()

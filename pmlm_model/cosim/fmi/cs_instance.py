@@ -246,7 +246,7 @@ class CSInstance:
         self._spare: list[Any] = []
         self._get_state = self._set_state = self._free_state = _not_instantiated
 
-    def check(self, call: str, status: int, t: float) -> None:
+    def raise_on_error(self, call: str, status: int, t: float) -> None:
         """Raise FMUCallError naming ``call`` and ``t`` for a status >= fmi2Discard."""
         if status >= 2:
             self.fatal = self.fatal or status >= 4
@@ -335,15 +335,15 @@ class CSInstance:
         else:
             st = fn["fmi2SetString"](self._c, vr, 1,
                                      (ctypes.c_char_p * 1)(str(value).encode()))
-        self.check(f"fmi2Set{var.type}({name})", st, t)
+        self.raise_on_error(f"fmi2Set{var.type}({name})", st, t)
 
     def initialize(self, start: float, stop: float) -> None:
         """fmi2SetupExperiment (start, stop defined), enter and exit initialisation mode."""
         fn, c = self._functions, self._c
-        self.check("fmi2SetupExperiment", fn["fmi2SetupExperiment"](c, 0, 0.0, start, 1, stop),
-                   start)
-        self.check("fmi2EnterInitializationMode", fn["fmi2EnterInitializationMode"](c), start)
-        self.check("fmi2ExitInitializationMode", fn["fmi2ExitInitializationMode"](c), start)
+        self.raise_on_error("fmi2SetupExperiment",
+                            fn["fmi2SetupExperiment"](c, 0, 0.0, start, 1, stop), start)
+        for call in ("fmi2EnterInitializationMode", "fmi2ExitInitializationMode"):
+            self.raise_on_error(call, fn[call](c), start)
 
     def get_state(self, t: float) -> Any:
         """fmi2GetFMUstate; hand it back with free_state(). With ``reuse_states`` a state
@@ -353,7 +353,7 @@ class CSInstance:
             st = spare.pop()
             if (status := self._get_state(ctypes.byref(st))) > 1:
                 spare.append(st)
-                self.check("fmi2GetFMUstate", status, t)
+                self.raise_on_error("fmi2GetFMUstate", status, t)
             return st
         st = ctypes.c_void_p()
         status = self._get_state(ctypes.byref(st))
@@ -362,13 +362,13 @@ class CSInstance:
         if status > 1:
             if st:
                 self.free_state(st)
-            self.check("fmi2GetFMUstate", status, t)
+            self.raise_on_error("fmi2GetFMUstate", status, t)
         return st
 
     def set_state(self, state: Any, t: float) -> None:
         """fmi2SetFMUstate to a state of time ``t``."""
         if (status := self._set_state(state)) > 1:
-            self.check("fmi2SetFMUstate", status, t)
+            self.raise_on_error("fmi2SetFMUstate", status, t)
 
     def free_state(self, state: Any) -> None:
         """fmi2FreeFMUstate, or (``reuse_states``) keep the state for the next get_state;

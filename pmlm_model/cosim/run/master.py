@@ -141,7 +141,7 @@ def run_scenario(
         messages = log_summary(system.log, algorithm)
         system.close()
     if plan is None:  # initialisation failed
-        order = gauss_seidel_order(sc, system.slaves)
+        order = gauss_seidel_order(sc, system.instances)
         grid = output_grid(ex, algorithm.variable_step)
     else:
         order, grid = [p.name for p in plan.order], plan.grid
