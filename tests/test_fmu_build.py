@@ -221,15 +221,15 @@ def test_model_description_is_the_interface_table(fmus, name):
 
 def test_catalog_and_reference_units_derive_from_the_tables():
     from pmlm_model.analysis import monolithic
-    from pmlm_model.cosim.scenario import fmu_types as catalog
+    from pmlm_model.cosim.scenario import fmu_types
 
-    for name, ft in catalog.FMU_TYPES.items():
+    for name, ft in fmu_types.FMU_TYPES.items():
         table = interfaces.variables(name)
         assert ft.outputs == tuple(v.name for v in table if v.causality == "output")
         assert ft.inputs == tuple(v.name for v in table if v.causality == "input")
         assert list(ft.parameters) == [v.name for v in table if v.causality == "parameter"]
-    assert catalog.UNITS == monolithic.UNITS
-    assert catalog.UNITS["rho"] == "V" and catalog.UNITS["x"] == "1"
+    assert fmu_types.UNITS == monolithic.UNITS
+    assert fmu_types.UNITS["rho"] == "V" and fmu_types.UNITS["x"] == "1"
 
 
 def test_docs_tables_match_the_interfaces():

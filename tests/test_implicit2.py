@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from pmlm_model.cli import main
-from pmlm_model.cosim.fmi import cs_instance as fmi
+from pmlm_model.cosim.fmi import cs_instance
 
 ROOT = Path(__file__).resolve().parents[1]
 FIRST_PEAK = ROOT / "tests" / "data" / "sine_first_peak.toml"
@@ -57,7 +57,7 @@ def test_first_peak_second_order(tmp_path, fmu_dir, first_peak_implicit) -> None
 def _without(monkeypatch, model: str, attribute: str, value) -> None:
     """FMUs of ``model`` read as if their modelDescription lacked a capability (a copy:
     the parsed one is shared by every run of the process)."""
-    read = fmi.model_description
+    read = cs_instance.model_description
 
     def patched(path):
         md = read(path)
@@ -66,7 +66,7 @@ def _without(monkeypatch, model: str, attribute: str, value) -> None:
             setattr(md.coSimulation, attribute, value)
         return md
 
-    monkeypatch.setattr(fmi, "model_description", patched)
+    monkeypatch.setattr(cs_instance, "model_description", patched)
 
 
 @pytest.mark.parametrize("model, attribute, value", [
