@@ -10,7 +10,7 @@ states, the feedthrough unknowns, ``h_stable``).
 
 The flow of a run: Scenario (scenario_file.py, data) -> System (system.py: the FMU
 instances, loaded and initialised) -> ``compile_plan`` (here) -> an algorithm
-(fixed_step.py, adaptive.py; each steps with coupling.py) -> Recorder.
+(fixed_step.py, adaptive.py, implicit.py; each steps with coupling.py) -> Recorder.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ The flow is one direction: ``Scenario`` (scenario_file.py, data) -> ``System`` (
 instances, loaded and initialised: system.py; the FMI binding is cs_instance.py) -> a
 ``Plan`` compiled once (plan.py: ports, buffers, links, Gauss-Seidel order, output
 grid), for the algorithm the registry names (registry.py) -> the algorithm
-(fixed_step.py, adaptive.py; each macro step is coupling.py's) filling a
+(fixed_step.py, adaptive.py, implicit.py; each macro step is coupling.py's) filling a
 ``Recorder`` -> ``RunResult`` with its checks evaluated (results.py). A failing
 FMI call raises ``FMUCallError``; the run stops there and keeps what was recorded
 up to that point.
