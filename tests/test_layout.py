@@ -228,3 +228,56 @@ def test_the_room_check_catches_an_upward_import() -> None:
     rooms = _rooms()
     assert "output" not in _may_import("engine")
     assert rooms.index("run") > rooms.index("algorithms") and "run" not in _may_import("algorithms")
+
+
+def _classes() -> dict[str, tuple[str, list[str]]]:
+    """Every class of the package: name -> (module, names of its bases)."""
+    out = {}
+    for name, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ClassDef):
+                bases = [b.attr if isinstance(b, ast.Attribute) else getattr(b, "id", "")
+                         for b in node.bases]
+                out[node.name] = (name, bases)
+    return out
+
+
+def _exceptions(classes: dict[str, tuple[str, list[str]]]) -> set[str]:
+    """The classes that are exceptions: a builtin exception or one of these among the bases."""
+    import builtins
+
+    found = {n for n, c in vars(builtins).items()
+             if isinstance(c, type) and issubclass(c, BaseException)}
+    while True:
+        more = {n for n, (_, bases) in classes.items() if set(bases) & found} - found
+        if not more:
+            return found & set(classes)
+        found |= more
+
+
+def test_an_exception_ends_in_error_and_a_record_does_not() -> None:
+    classes = _classes()
+    exceptions = _exceptions(classes)
+    assert "OptionError" in exceptions and "RunFailure" in classes  # the check sees them
+    toy = {"A": ("m", ["ValueError"]), "B": ("m", ["A"]), "C": ("m", [])}
+    assert _exceptions(toy) == {"A", "B"}
+    wrong = sorted(f"{classes[n][0]}.{n}" for n in classes
+                   if (n in exceptions) != n.endswith("Error"))
+    assert wrong == []
+
+
+def test_command_line_errors_are_option_errors() -> None:
+    """``ScenarioError("command line", ...)`` is OptionError(...): the same message."""
+    from pmlm_model.cosim.errors import OptionError, ScenarioError
+
+    err = OptionError("--workers", "an integer >= 0", -1)
+    assert isinstance(err, ScenarioError)
+    assert str(err) == str(ScenarioError("command line", "--workers", "an integer >= 0", -1))
+    found = []
+    for name, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if (isinstance(node, ast.Call) and getattr(node.func, "id", "") == "ScenarioError"
+                    and node.args and isinstance(node.args[0], ast.Constant)
+                    and node.args[0].value == "command line"):
+                found.append(f"{name}:{node.lineno}")
+    assert found == []
