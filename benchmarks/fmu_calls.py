@@ -54,7 +54,8 @@ class Calls:
     """One initialised instance, its raw functions and ctypes buffers."""
 
     def __init__(self, path: Path, name: str) -> None:
-        from pmlm_model.cosim.fmi.cs_instance import CSInstance, FmuLog
+        from pmlm_model.cosim.fmi.cs_instance import CSInstance
+        from pmlm_model.cosim.fmi.fmu_log import FmuLog
 
         self.slave = CSInstance("bench", name, path, extract(str(path)), FmuLog())
         self.slave.instantiate()

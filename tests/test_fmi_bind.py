@@ -13,7 +13,8 @@ import sys
 import pytest
 from fmpy import extract
 
-from pmlm_model.cosim.fmi.cs_instance import CSInstance, FmuLog
+from pmlm_model.cosim.fmi.cs_instance import CSInstance
+from pmlm_model.cosim.fmi.fmu_log import FmuLog
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="the linux64 binary only")
 

@@ -186,7 +186,8 @@ for n, p in stock.items():
     with zipfile.ZipFile(p) as zf:
         assert zf.read(f"binaries/linux64/{n}.so") == stock_bin.read_bytes()
 from fmpy import extract
-from pmlm_model.cosim.fmi.cs_instance import FmuLog, CSInstance
+from pmlm_model.cosim.fmi.cs_instance import CSInstance
+from pmlm_model.cosim.fmi.fmu_log import FmuLog
 log = FmuLog()
 print("reuse_states", *(CSInstance("p", "PMLMPlant", f["PMLMPlant"], extract(str(f["PMLMPlant"])),
                               log).reuse_states for f in (fmus, stock)), flush=True)

@@ -32,7 +32,7 @@ from ..engine.plan import gauss_seidel_order, output_grid
 from ..engine.results import RunResult, evaluate
 from ..engine.system import check_names
 from ..errors import FMUCallError, RunFailure, ScenarioError
-from ..fmi.cs_instance import FmuLog
+from ..fmi.fmu_log import FmuLog
 from ..fmi.me_instance import ME_INSTANCES, MEInstance
 from ..fmi.unpacked import unpacked
 from ..scenario.scenario_file import Scenario

@@ -7,8 +7,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import FmuFileError, ScenarioError
-from ..fmi.cs_instance import CSInstance, FmuLog
+from ..fmi.cs_instance import CSInstance
 from ..fmi.fmu_file_checks import check_fmu_file
+from ..fmi.fmu_log import FmuLog
 from ..fmi.unpacked import unpacked
 from ..scenario.scenario_file import Scenario
 

@@ -4,7 +4,7 @@ or FMI 2.0 (``ME2Instance``, the same calls by their FMI 2.0 names).
 Beside cs_instance.py (FMI 2.0 co-simulation). fmpy's ``FMU3Model`` / ``FMU2Model`` wrappers
 check every status and raise ``FMICallException`` on an Error or worse; the instance
 turns that into FMUCallError naming the instance, the call, the time and the FMU's last
-logged messages (its logger callback feeds the system's FmuLog, cs_instance.py).
+logged messages (its logger callback feeds the system's FmuLog, fmu_log.py).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from fmpy.fmi2 import FMU2Model
 from fmpy.fmi3 import FMU3Model
 
 from ..errors import FMUCallError, FmuFileError, RunFailure
-from .cs_instance import STATUS, FmuLog
+from .fmu_log import STATUS, FmuLog
 from .unpacked import model_description
 
 

@@ -33,7 +33,7 @@ from ..engine.recorder import Recorder
 from ..engine.results import RunResult, evaluate
 from ..engine.system import System
 from ..errors import FMUCallError, RunFailure
-from ..fmi.cs_instance import FmuLog
+from ..fmi.fmu_log import FmuLog
 from ..scenario.scenario_file import Scenario
 
 #: Why the controller's h_stable warning is harmless under a coupling stable above it.
