@@ -1,4 +1,4 @@
-"""FMU states through the master's binding (cosim/fmi.py ``Slave``) on the FMUs' own binary.
+"""FMU states through the master's binding (cosim/fmi/cs_instance.py) on the FMUs' own binary.
 
 A state handed back with ``free_state`` is kept and updated by the next ``get_state``
 (fmi2GetFMUstate with a state passed in, FMI 2.0 section 2.1.8), which our binary
@@ -16,7 +16,8 @@ import sys
 import pytest
 from fmpy import extract
 
-from pmlm_model.cosim.fmi import FmuLog, Slave
+from pmlm_model.cosim.fmi.cs_instance import CSInstance
+from pmlm_model.cosim.fmi.fmu_log import FmuLog
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="the linux64 binary only")
 
@@ -29,7 +30,7 @@ class Plant:
     def __init__(self, fmus, tmp_path, name="plant"):
         path = fmus["PMLMPlant"]
         self.log = FmuLog()
-        self.s = Slave(name, "PMLMPlant", path, extract(str(path), str(tmp_path / name)),
+        self.s = CSInstance(name, "PMLMPlant", path, extract(str(path), str(tmp_path / name)),
                        self.log)
         self.s.instantiate()
         self.s.initialize(0.0, 1.0)

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from pmlm_model.cli import main
-from pmlm_model.cosim import fmi
+from pmlm_model.cosim.fmi import cs_instance
 
 ROOT = Path(__file__).resolve().parents[1]
 FIRST_PEAK = ROOT / "tests" / "data" / "sine_first_peak.toml"
@@ -57,7 +57,7 @@ def test_first_peak_second_order(tmp_path, fmu_dir, first_peak_implicit) -> None
 def _without(monkeypatch, model: str, attribute: str, value) -> None:
     """FMUs of ``model`` read as if their modelDescription lacked a capability (a copy:
     the parsed one is shared by every run of the process)."""
-    read = fmi.model_description
+    read = cs_instance.model_description
 
     def patched(path):
         md = read(path)
@@ -66,7 +66,7 @@ def _without(monkeypatch, model: str, attribute: str, value) -> None:
             setattr(md.coSimulation, attribute, value)
         return md
 
-    monkeypatch.setattr(fmi, "model_description", patched)
+    monkeypatch.setattr(cs_instance, "model_description", patched)
 
 
 @pytest.mark.parametrize("model, attribute, value", [
@@ -99,7 +99,7 @@ def test_holds_where_the_stiff_loop_relaxes_within_a_step(tmp_path, fmu_dir,
     """The constrained step's start (|v| ~ 1e4 V near the bound): the step-by-step choice
     holds there, as "implicit" would, and takes far fewer steps than ramping throughout,
     as close to the monolithic reference."""
-    from pmlm_model.cosim.trapezoidal import TrapezoidalStep
+    from pmlm_model.cosim.algorithms.implicit import TrapezoidalStep
 
     step = ROOT / "scenarios" / "paper_sim_step_constrained.toml"
     args = ("--algorithm", "implicit2", "--stop", "0.1")

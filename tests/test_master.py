@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pmlm_model.cosim.master import run_scenario
-from pmlm_model.cosim.plan import gauss_seidel_order
-from pmlm_model.cosim.reference import run_reference
-from pmlm_model.cosim.scenario import load_scenario
-from pmlm_model.cosim.system import System
+from pmlm_model.cosim.engine.plan import gauss_seidel_order
+from pmlm_model.cosim.engine.system import System
+from pmlm_model.cosim.run.master import run_scenario
+from pmlm_model.cosim.run.reference_run import run_reference
+from pmlm_model.cosim.scenario.scenario_file import load_scenario
 
 CASE = Path(__file__).parent / "data" / "convergence.toml"
 
@@ -42,7 +42,7 @@ def test_gauss_seidel_order_follows_the_connections(fmus) -> None:
     sc = load_scenario(CASE.parent.parent.parent / "scenarios" / "paper_exp_sine_constrained.toml")
     system = System(sc, fmus)
     try:
-        order = gauss_seidel_order(sc, system.slaves)
+        order = gauss_seidel_order(sc, system.instances)
     finally:
         system.close()
     # the controller's v depends directly on y and y_ref: their sources come first

@@ -35,7 +35,7 @@ from .common import (
     EXIT_OK,
     EXIT_PIPE,
     GuardedStdout,
-    StdoutFailed,
+    StdoutError,
     bad_input,
     error,
     shown,
@@ -105,7 +105,7 @@ def _on_signal(signum: int, frame: object) -> None:
     with 130: a KeyboardInterrupt could land inside an FMU's Python code or a ctypes
     callback, which swallow or print it. What is on disk stays whole: results are
     renamed into place whole, campaign rows are single appends."""
-    from ..cosim.interrupt import REQUESTED
+    from ..cosim.engine.interrupt import REQUESTED
 
     if REQUESTED.is_set():
         if not _EXIT_AT_ONCE:
@@ -165,7 +165,7 @@ def _silence_stdout() -> None:
         fd = os.open(os.devnull, os.O_WRONLY)
         os.dup2(fd, sys.stdout.fileno())
         os.close(fd)
-    with contextlib.suppress(OSError, StdoutFailed):
+    with contextlib.suppress(OSError, StdoutError):
         sys.stdout.flush()
 
 
@@ -186,7 +186,7 @@ def _stdout_error(exc: OSError) -> int:
 
 def _too_long(exc: OSError) -> int:
     """A path the user gave (or one made from it) longer than the system allows."""
-    from ..cosim.folder import shorten, system_limits
+    from ..cosim.output.output_folder import shorten, system_limits
 
     path = exc.filename or ""
     name_max, path_max = system_limits(path or ".")
@@ -202,8 +202,8 @@ def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
     for an unexpected error). ``exiting``: the process exits with the returned code, so
     SIGINT/SIGTERM are ignored from the end of the command on (a late second signal can
     then neither kill it nor change the code) instead of handed back to the caller."""
-    from ..cosim.errors import ScenarioError
-    from ..cosim.interrupt import REQUESTED
+    from ..cosim.engine.interrupt import REQUESTED
+    from ..cosim.errors import OptionError, ScenarioError
 
     parser = make_parser()
     try:
@@ -212,7 +212,7 @@ def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
         return int(exc.code or 0) if not isinstance(exc.code, str) else EXIT_BAD_INPUT
     empty = _empty_value(parser, args)
     if empty is not None:
-        return bad_input(ScenarioError("command line", empty[0], "a value, not an empty "
+        return bad_input(OptionError(empty[0], "a value, not an empty "
                                        "string", empty[1]))
     cwd = _cwd_problem()
     if cwd is not None:
@@ -238,7 +238,7 @@ def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
     except KeyboardInterrupt:
         error("interrupted")
         return 130
-    except StdoutFailed as exc:
+    except StdoutError as exc:
         return _stdout_error(exc.error)
     except OSError as exc:
         if exc.errno == errno.ENAMETOOLONG:
@@ -256,7 +256,7 @@ def _unexpected(exc: Exception, debug: bool) -> int:
     """One line for an error pmlm did not expect (exit 1); ``--debug``: the traceback."""
     if debug:
         raise exc
-    from ..cosim.unpacked import UnpackError
+    from ..cosim.fmi.unpacked import UnpackError
     from ..fmus.builder import BuildError
     from ..fmus.cache import CacheWriteError, UntrustedFolderError
 
