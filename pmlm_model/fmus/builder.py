@@ -33,7 +33,7 @@ members with fixed timestamps. The FMI 2.0 modelDescription.xml comes from pytho
 (pmlm_model.interfaces: units, descriptions, min/max, ModelStructure
 dependencies, InitialUnknowns, DefaultExperiment, FMU-state capabilities; Model
 Exchange: the states' derivatives); the FMI 3.0 one is written from the table
-(``model_description3``). Every FMU must pass ``fmpy.validation.validate_fmu`` with
+(``fmi3_model_description``). Every FMU must pass ``fmpy.validation.validate_fmu`` with
 zero problems or the build fails. The variable tables of docs/fmus.md are generated
 from the same tables.
 """
@@ -113,7 +113,7 @@ STANDARDS = {
 }
 FMI_VERSIONS = tuple(STANDARDS)
 #: FMI 3.0 platform folder -> library suffix of pythonfmu3's prebuilt binaries
-_PLATFORMS3 = {"x86_64-linux": ".so", "x86_64-windows": ".dll"}
+_FMI3_PLATFORMS = {"x86_64-linux": ".so", "x86_64-windows": ".dll"}
 _LOG_CATEGORIES3 = (
     ("logStatusWarning", "Log messages with fmi3Warning status."),
     ("logStatusError", "Log messages with fmi3Error status."),
@@ -225,12 +225,12 @@ def _binaries(fmi: str = "2.0") -> list[tuple[Path, str, str]]:
     ones, each replaced by the binary of pmlm_model.fmus.native where there is one for
     this library version (linux: finds Python by itself, any resource URI, glibc
     2.17, errors always logged; see pmlm_model/fmus/native/README.md)."""
-    from .native import wrapper_binaries, wrapper_binaries3
+    from .native import wrapper_binaries
 
     root = _runtime_dir(fmi) / "resources" / "binaries"
-    version = _runtime_version(fmi)
-    ours_list = wrapper_binaries(version) if fmi == "2.0" else wrapper_binaries3(version)
-    ours = {(plat, suffix): entry for entry in ours_list for _, plat, suffix in (entry,)}
+    ours = {(plat, suffix): entry
+            for entry in wrapper_binaries(_runtime_version(fmi), fmi)
+            for _, plat, suffix in (entry,)}
     if fmi == "2.0":
         found = [(f, f.parent.relative_to(root).as_posix(), f.suffix)
                  for f in sorted(root.rglob("*"))
@@ -239,7 +239,7 @@ def _binaries(fmi: str = "2.0") -> list[tuple[Path, str, str]]:
             raise BuildError(f"no pythonfmu binaries found under {root}")
         return [ours.get((plat, suffix), (f, plat, suffix)) for f, plat, suffix in found]
     out = []
-    for plat, suffix in _PLATFORMS3.items():
+    for plat, suffix in _FMI3_PLATFORMS.items():
         if (plat, suffix) in ours:
             out.append(ours[(plat, suffix)])
             continue
@@ -260,7 +260,7 @@ def _fmu_binaries(fmi: str, interface: str) -> list[tuple[Path, str, str]]:
         return found
     from .native import wrapper_binaries
 
-    ours = {plat for _, plat, _ in wrapper_binaries(_runtime_version(fmi))}
+    ours = {plat for _, plat, _ in wrapper_binaries(_runtime_version(fmi), fmi)}
     return [b for b in found if b[1] in ours]
 
 
@@ -606,14 +606,14 @@ def _complete_xml(root: ET.Element, table, name: str, guid: str, interface: str 
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
 
 
-def _xml_type3(v) -> str:
+def _fmi3_type(v) -> str:
     if v.enumeration is not None:
         return "Enumeration"
     return {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}[
         v.type]
 
 
-def _start_text3(v) -> str:
+def _fmi3_start_text(v) -> str:
     if v.type == REAL:
         return real_text(float(v.start))
     if v.type == "Boolean":
@@ -621,7 +621,7 @@ def _start_text3(v) -> str:
     return str(int(v.start)) if v.type == "Integer" else str(v.start)
 
 
-def model_description3(interface: str, name: str, tok: str, info: dict) -> bytes:
+def fmi3_model_description(interface: str, name: str, tok: str, info: dict) -> bytes:
     """The FMI 3.0 modelDescription.xml of one FMU, from its interface table."""
     iface = INTERFACES[name]
     table = iface.VARIABLES
@@ -684,8 +684,8 @@ def model_description3(interface: str, name: str, tok: str, info: dict) -> bytes
         if v.causality == OUTPUT and v.name in derivative_of:
             a["derivative"] = str(vr[derivative_of[v.name]])
         if v.causality != OUTPUT and v.type != "String":
-            a["start"] = _start_text3(v)
-        el = ET.SubElement(mv, _xml_type3(v), a)
+            a["start"] = _fmi3_start_text(v)
+        el = ET.SubElement(mv, _fmi3_type(v), a)
         if v.causality != OUTPUT and v.type == "String":
             ET.SubElement(el, "Start", {"value": str(v.start)})
     ET.SubElement(mv, "Float64", {"name": "time", "valueReference": str(len(table)),
@@ -749,7 +749,7 @@ def _build_one(name: str, digest: str, dest: Path, needs_execution_tool: bool = 
         files.update(documentation(name, guid, needs_execution_tool, f"FMI 2.0 {kind}",
                                    win64=interface == "cs"))
     else:
-        files["modelDescription.xml"] = model_description3(interface, name, guid, info)
+        files["modelDescription.xml"] = fmi3_model_description(interface, name, guid, info)
     for f, plat, suffix in _fmu_binaries(fmi, interface):
         files[f"binaries/{plat}/{name}{suffix}"] = f.read_bytes()
     data = _zip_bytes(files)

@@ -2,14 +2,13 @@
 entry points over one Python host (``src/pmlm_host.c``) and adapter (``adapter.py``),
 built by ``build_wrapper``.
 
-``wrapper_binaries(pythonfmu_version)`` lists the shipped binaries that replace
-pythonfmu's prebuilt wrapper in an FMU: those recorded in ``wrapper.json`` for that
-pythonfmu version (the Fmi2Slave protocol they speak) whose file is present and has
-the recorded SHA-256. Each entry is ``(file, platform folder, suffix)``, as
-``pmlm_model.fmus.builder`` lists pythonfmu's. Only linux64 is shipped; win64 keeps
-pythonfmu's DLL. ``wrapper_binaries3(pythonfmu3_version)`` does the same for the FMI 3.0
-binary (the manifest's ``fmi3`` entry): x86_64-linux only, x86_64-windows keeps
-pythonfmu3's DLL.
+``wrapper_binaries(runtime_version, fmi)`` lists the shipped binaries of one standard
+that replace the FMI library's prebuilt wrapper in an FMU: those recorded in
+``wrapper.json`` for that library version (FMI 2.0: pythonfmu, whose Fmi2Slave protocol
+they speak; FMI 3.0: pythonfmu3, the manifest's ``fmi3`` entry) whose file is present
+and has the recorded SHA-256. Each entry is ``(file, platform folder, suffix)``, as
+``pmlm_model.fmus.builder`` lists the library's. Only linux64 / x86_64-linux is shipped;
+Windows keeps the library's DLL.
 
 ``is_native_binary(path)`` tells whether a file is one of the shipped FMI 2.0 binaries
 (its SHA-256 is one the manifest records): a master may then rely on what that
@@ -33,7 +32,7 @@ from functools import lru_cache
 from pathlib import Path
 
 __all__ = ["HINT_FILE", "MANIFEST", "is_native_binary", "libpython", "python_hint",
-           "wrapper_binaries", "wrapper_binaries3"]
+           "wrapper_binaries"]
 
 _HERE = Path(__file__).resolve().parent
 MANIFEST = _HERE / "wrapper.json"
@@ -41,24 +40,21 @@ MANIFEST = _HERE / "wrapper.json"
 HINT_FILE = "pmlm_python.txt"
 
 
-def wrapper_binaries(pythonfmu_version: str) -> list[tuple[Path, str, str]]:
-    """The shipped wrapper binaries valid for this pythonfmu version (may be empty)."""
+#: Per standard: the manifest entry of its binary (None: the top level) and the FMI
+#: library whose version it records.
+_STANDARDS = {"2.0": (None, "pythonfmu"), "3.0": ("fmi3", "pythonfmu3")}
+
+
+def wrapper_binaries(runtime_version: str, fmi: str = "2.0") -> list[tuple[Path, str, str]]:
+    """The shipped binaries of FMI ``fmi`` valid for this version of its FMI library
+    (pythonfmu, pythonfmu3; may be empty)."""
+    key, library = _STANDARDS[fmi]
     try:
         info = json.loads(MANIFEST.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return []
-    if info.get("pythonfmu") != pythonfmu_version:
-        return []
-    return _present(info)
-
-
-def wrapper_binaries3(pythonfmu3_version: str) -> list[tuple[Path, str, str]]:
-    """The shipped FMI 3.0 binaries valid for this pythonfmu3 version (may be empty)."""
-    try:
-        info = json.loads(MANIFEST.read_text(encoding="utf-8")).get("fmi3") or {}
+        info = info if key is None else info.get(key) or {}
     except (OSError, ValueError, AttributeError):
         return []
-    if info.get("pythonfmu3") != pythonfmu3_version:
+    if info.get(library) != runtime_version:
         return []
     return _present(info)
 

@@ -224,7 +224,7 @@ def manifest(entries: dict[str, dict]) -> dict:
     }
 
 
-def manifest3(entries: dict[str, dict]) -> dict:
+def fmi3_manifest(entries: dict[str, dict]) -> dict:
     """The manifest's ``fmi3`` entry."""
     return {"wrapper": "pmlm_fmi3", "sources": _names("fmi3"),
             "pythonfmu3": PYTHONFMU3_VERSION, "binaries": entries}
@@ -241,7 +241,7 @@ def _record(wrapper: str, rel: str, entry: dict) -> None:
     info = json.loads(MANIFEST.read_text()) if MANIFEST.is_file() else manifest({})
     fmi3 = info.get("fmi3")
     if wrapper == "fmi3":
-        fmi3 = manifest3({**(fmi3 or {}).get("binaries", {}), rel: entry})
+        fmi3 = fmi3_manifest({**(fmi3 or {}).get("binaries", {}), rel: entry})
         new = manifest(info.get("binaries", {}))
     else:
         new = manifest({**info.get("binaries", {}), rel: entry})
