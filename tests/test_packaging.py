@@ -188,6 +188,9 @@ def test_sdist_holds_what_the_wheel_needs(dist) -> None:
     with zipfile.ZipFile(next(dist.glob("*.whl"))) as zf:
         wheel = set(zf.namelist())
     assert {f"pmlm_model/_scenarios/{n}.toml" for n in SCENARIO_NAMES} <= wheel
+    twins = ROOT / "pmlm_model" / "core" / "c"
+    assert {f"pmlm_model/core/c/{p.name}" for p in (*twins.glob("*.c"), *twins.glob("*.h"))} \
+        <= wheel  # the C twins (pmlm export-controller writes from them)
     assert any(n.endswith(".dist-info/licenses/LICENSE") for n in wheel)
 
 
