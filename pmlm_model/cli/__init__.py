@@ -21,6 +21,7 @@ from . import (
     campaign,
     container,
     crosscheck,
+    export,
     guarantee,
     interop,
     report,
@@ -43,7 +44,7 @@ from .common import (
 
 #: The command modules, in the order ``pmlm --help`` lists them.
 COMMANDS = (run, scenarios, build, verify, crosscheck, report, guarantee, interop, container,
-            campaign)
+            campaign, export)
 
 
 def make_parser() -> argparse.ArgumentParser:
