@@ -153,3 +153,21 @@ def test_refuses_a_folder_it_did_not_write(tmp_path) -> None:
     r = pmlm("export-controller", str(file))
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert file.read_text() == "x"
+
+
+def test_float_controller_keeps_the_constrained_sine_inside(tmp_path) -> None:
+    """benchmarks/firmware: the float32 controller on the double plant twins, the paper's
+    bounds, over the first crest of the sine (7 s): y stays strictly inside, tracking."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "firmware" / "run.py"
+    spec = importlib.util.spec_from_file_location("pmlm_bench_firmware_run", path)
+    firmware_run = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(firmware_run)
+    exe = firmware_run.build(tmp_path, "float")
+    out = subprocess.run([str(exe), "7", "1e-3"], check=True, capture_output=True, text=True,
+                         timeout=300).stdout.split()
+    gap, near_hi, near_lo, e_max, _, verdict = out
+    assert verdict == "inside"
+    assert 0.0 < float(near_hi) < 2e-3 and float(near_lo) > 0.05  # it came near y_max
+    assert float(e_max) < 1e-4

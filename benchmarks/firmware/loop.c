@@ -2,8 +2,8 @@
    C: the reference eq (45) 0.1 sin(t/4), y0 = 50 mm, the controller (ctl.c, float or
    double) sampled with a zero-order hold at h = min(1e-4, h_stable / 2) s, the plant
    (the twins, double, RODAS3 tolerance 1e-5, h_int 1e-2) over each sample, 25 s.
-   Usage: loop GAP...; prints per gap: gap, min(y_max - y), min(y - y_min), max |e| over
-   t >= 20 s, samples, and "inside", "outside" (y reached a bound), "refused" (the
+   Usage: loop STOP GAP...; runs to STOP s (the scenario: 25) and prints per gap: gap, min(y_max - y), min(y - y_min), max |e| over
+   the last 20 % of the run, samples, and "inside", "outside" (y reached a bound), "refused" (the
    controller saw y on or past a bound) or "stalled" (h_stable below 20 ns). */
 #include <stdio.h>
 #include <stdlib.h>
@@ -20,7 +20,8 @@ int main(int argc, char **argv)
                                  1.0, 209.43951023931953, 0.0001};
     const pmlm_trajectory tr = {PMLM_SINE, 0.1, 0.25, 0.0, 0.0, 0.1};
     int a;
-    for (a = 1; a < argc; a++) {
+    double stop = argc > 1 ? strtod(argv[1], NULL) : 25.0;
+    for (a = 2; a < argc; a++) {
         double gap = strtod(argv[a], NULL), y_max = 0.1 + gap, y_min = -(0.1 + gap);
         double t = 0.0, y = 0.05, yd = 0.0, near_hi = 1.0, near_lo = 1.0, e_max = 0.0;
         double h0 = 1e-4, out[3], ref[3], v, hs;
@@ -28,7 +29,7 @@ int main(int argc, char **argv)
         const char *verdict = "inside";
         int has_next;
         pmlm_error err;
-        while (t < 25.0) {
+        while (t < stop) {
             double h;
             pmlm_trajectory_evaluate(&tr, t, ref);
             if (ctl(gap, y, yd, ref[0], ref[1], ref[2], &v, &hs)) {
@@ -54,7 +55,7 @@ int main(int argc, char **argv)
                 near_hi = y_max - y;
             if (y - y_min < near_lo)
                 near_lo = y - y_min;
-            if (t >= 20.0) {
+            if (t >= 0.8 * stop) {
                 pmlm_trajectory_evaluate(&tr, t, ref);
                 if (fabs(y - ref[0]) > e_max)
                     e_max = fabs(y - ref[0]);

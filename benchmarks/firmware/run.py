@@ -49,7 +49,7 @@ def main(gaps: list[str]) -> None:
         for real in ("double", "float"):
             exe = build(tmp, real)
             for gap in gaps:
-                line = subprocess.run([str(exe), gap], check=True, capture_output=True,
+                line = subprocess.run([str(exe), "25", gap], check=True, capture_output=True,
                                       text=True).stdout.strip()
                 print(f"{real:6} {line}", flush=True)
 
