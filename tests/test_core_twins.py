@@ -636,3 +636,19 @@ def test_every_core_function_an_fmu_calls_has_a_twin() -> None:
 def test_every_twin_symbol_exists(lib) -> None:
     absent = sorted(s for s in set(twins.TWINS.values()) if not hasattr(lib, s))
     assert not absent, f"TWINS names C symbols the library lacks: {absent}"
+
+
+@needs_cc
+def test_repr_of_a_double_is_pythons(lib) -> None:
+    """The messages' numbers: pmlm_repr equals repr(float) over the whole range, powers
+    of two (where the shortest digits are not the nearest), signed zeros, inf, nan."""
+    r = rng()
+    bits = r.integers(0, 2**63, N, dtype=np.uint64) | (r.integers(0, 2, N, dtype=np.uint64) << 63)
+    x = bits.view(np.float64)
+    x[: N // 10] = np.ldexp(1.0, r.integers(-1074, 1024, N // 10))
+    x[N // 10: N // 5] = np.round(r.normal(0, 1e3, N // 10), r.integers(0, 6))
+    x[N // 5: N // 5 + 8] = [0.0, -0.0, math.inf, -math.inf, math.nan, 1e16, 1e-5, 1e-4]
+    x = np.where(np.isnan(x), math.nan, x)  # one NaN: Python writes every NaN as 'nan'
+    _, _, msgs = _run_c(lib, "repr", np.zeros((1, 1)), x[:, None], 1)
+    wrong = [(v, m) for v, m in zip(x.tolist(), msgs) if m != repr(v)]
+    assert not wrong, f"{len(wrong)} differ, first {wrong[0][1]!r} for {wrong[0][0]!r}"

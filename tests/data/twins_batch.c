@@ -164,3 +164,8 @@ void b_pulse_train_breakpoints(ARGS)
 {
     LOOP(13, 1, 17) PULSES y[16] = pmlm_pulse_train_breakpoints(&pt, y); END
 }
+/* pmlm_repr of each X row's one value, into M */
+void b_repr(ARGS)
+{
+    LOOP(1, 1, 1) pmlm_repr(x[0], e.message); st = PMLM_PARAMETER_ERROR; END
+}

@@ -8,34 +8,51 @@
 #include <string.h>
 
 /* export */
-/* repr(x) of a Python float: the shortest digits that read back as x, in Python's
-   layout (exponent form when the decimal point is before the 4th zero or past 16 digits). */
+/* repr(x) of a Python float: the shortest digits that read back as x (the nearest such,
+   or where the nearest p digits do not read back, as at a power of two, a neighbour one
+   unit away), in Python's layout (exponent form when the decimal point is before the
+   4th zero or past 16 digits). */
 void pmlm_repr(double x, char *out)
 {
     char buf[40], digits[24];
-    int p, nd = 0, decpt, i, k = 0;
-    const char *s;
+    int p, nd = 0, e = 0, decpt, i, k = 0, delta;
+    unsigned long long mant = 0, cand;
+    double ax = fabs(x);
     if (x != x) {
         strcpy(out, "nan");
         return;
     }
-    if (x == HUGE_VAL || x == -HUGE_VAL) {
-        strcpy(out, x > 0.0 ? "inf" : "-inf");
+    if (signbit(x))
+        out[k++] = '-';
+    if (ax == HUGE_VAL) {
+        strcpy(out + k, "inf");
         return;
     }
-    for (p = 1; p < 17; p++) {
-        snprintf(buf, sizeof buf, "%.*e", p - 1, x);
-        if (strtod(buf, NULL) == x)
-            break;
+    if (ax == 0.0) {
+        strcpy(out + k, "0.0");
+        return;
     }
-    snprintf(buf, sizeof buf, "%.*e", p - 1, x);
-    s = buf;
-    if (*s == '-')
-        out[k++] = *s++;
-    for (; *s && *s != 'e'; s++)
-        if (*s != '.')
-            digits[nd++] = *s;
-    decpt = atoi(s + 1) + 1;
+    for (p = 1; p <= 17; p++) {
+        const char *s;
+        snprintf(buf, sizeof buf, "%.*e", p - 1, ax);
+        mant = 0;
+        for (s = buf; *s != 'e'; s++)
+            if (*s != '.')
+                mant = 10 * mant + (unsigned long long)(*s - '0');
+        e = atoi(s + 1) - (p - 1); /* ax ~ mant * 10^e */
+        for (delta = 0; delta < 3; delta++) {
+            cand = delta == 0 ? mant : delta == 1 ? mant + 1 : mant - 1;
+            if (cand == 0)
+                continue;
+            snprintf(buf, sizeof buf, "%llue%d", cand, e);
+            if (strtod(buf, NULL) == ax)
+                goto found;
+        }
+    }
+    cand = mant; /* not reached: 17 digits always read back */
+found:
+    nd = snprintf(digits, sizeof digits, "%llu", cand);
+    decpt = nd + e;
     while (nd > 1 && digits[nd - 1] == '0')
         nd--;
     if (decpt <= -4 || decpt > 16) {
