@@ -22,6 +22,7 @@ from . import (
     campaign,
     container,
     crosscheck,
+    export,
     guarantee,
     interop,
     report,
@@ -44,7 +45,7 @@ from .common import (
 
 #: The command modules (each registers its commands).
 COMMANDS = (run, scenarios, build, verify, crosscheck, report, guarantee, interop, container,
-            campaign)
+            campaign, export)
 
 #: ``pmlm --help``'s commands, grouped by what a user does (README.md has the same groups).
 GROUPS = (
