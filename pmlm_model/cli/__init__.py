@@ -51,7 +51,8 @@ COMMANDS = (run, scenarios, build, verify, crosscheck, report, guarantee, intero
 GROUPS = (
     ("run and check", ("list", "scenario", "run", "check", "reference", "compare",
                        "guarantee", "stability")),
-    ("build and export FMUs", ("build", "export-ssp", "container", "interop")),
+    ("build and export FMUs", ("build", "export-ssp", "container", "interop",
+                               "export-controller")),
     ("verify in CI", ("verify", "crosscheck")),
     ("campaigns and sweeps", ("campaign", "sweep")),
     ("project maintenance (rewrite this repository's docs)", ("report", "campaign-report")),

@@ -11,7 +11,7 @@ from .common import EXIT_OK, add_force
 def _cmd_export_controller(args: argparse.Namespace) -> int:
     from .. import __version__
     from ..core.c.firmware import controller_sources
-    from ..cosim.folder import OutputFolder
+    from ..cosim.output.output_folder import OutputFolder
 
     with OutputFolder(args.dir, "DIR", args.force) as folder, folder.write() as tmp:
         for name, text in controller_sources(f"pmlm export-controller {__version__}").items():
