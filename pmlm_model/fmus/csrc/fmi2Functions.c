@@ -95,6 +95,26 @@ static void value_repr(int type, const pmlm_value *v, char *out, size_t size)
         str_repr(v->s ? v->s : "", out, size);
 }
 
+/* FMI 2.0's logger takes a printf format: pass the message with each '%' doubled. */
+static void log_msg(const Instance *c, int status, const char *category, const char *msg)
+{
+    char *esc;
+    size_t i, j = 0, n = strlen(msg);
+    if (!c->logger)
+        return;
+    esc = malloc(2 * n + 1);
+    if (!esc)
+        return;
+    for (i = 0; i < n; i++) {
+        esc[j++] = msg[i];
+        if (msg[i] == '%')
+            esc[j++] = '%';
+    }
+    esc[j] = 0;
+    c->logger(c->logger_env, c->name, status, category, esc);
+    free(esc);
+}
+
 /* _error: log "<model> '<instance>' at t = <t> s: <what>" (fmi2Error); return a copy. */
 static char *fault(Instance *c, const char *format, ...)
 {
@@ -110,8 +130,7 @@ static char *fault(Instance *c, const char *format, ...)
     if (!msg)
         return NULL;
     snprintf(msg, n, "%s '%s' at t = %s s: %s", MODEL_NAME, c->name, t, what);
-    if (c->logger)
-        c->logger(c->logger_env, c->name, fmi2Error, "logStatusError", "%s", msg);
+    log_msg(c, fmi2Error, "logStatusError", msg);
     return msg;
 }
 
@@ -180,6 +199,7 @@ static void compute(Instance *c)
     if (!po || model_outputs(c, po, out, &err) != PMLM_OK) {
         for (j = 0; j < N_OUTPUTS; j++)
             c->vals[j] = c->last[j];
+        c->out_retry = model_shorter_step(&err);
         c->out_error = fault(c, "%s", err.message);
         return;
     }
@@ -202,6 +222,26 @@ static void compute(Instance *c)
         c->out_error = fault(c, "output %s = %s is not a finite number", VARIABLES[vr].name,
                              r);
     }
+}
+
+void pmlm_compute(Instance *c) { compute(c); }
+
+void pmlm_warning(Instance *c, const char *format, ...)
+{
+    char what[MSG], t[32], msg[2 * MSG];
+    va_list ap;
+    va_start(ap, format);
+    vsnprintf(what, sizeof what, format, ap);
+    va_end(ap);
+    pmlm_repr(c->t, t);
+    snprintf(msg, sizeof msg, "%s '%s' at t = %s s: %s", MODEL_NAME, c->name, t, what);
+    if (c->logging_on && c->warnings_listed)
+        log_msg(c, fmi2Warning, "logStatusWarning", msg);
+}
+
+double pmlm_rate(const Instance *c, int vr, double otherwise)
+{
+    return c->has_der[vr] ? c->der[vr] : otherwise;
 }
 
 /* The output slot of value reference vr, or -1. */
@@ -234,6 +274,9 @@ static void reset_values(Instance *c)
     c->out_retry = c->have_vals = 0;
     for (k = 0; k < N_OUTPUTS; k++)
         c->last[k] = 0.0;
+    for (k = 0; k < N_VARIABLES; k++)
+        c->has_der[k] = 0;
+    c->flag = 0;
     invalidate(c);
     c->t = 0.0;
     set_mode(c, M_INSTANTIATED);
@@ -252,7 +295,6 @@ FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     Instance *c;
     (void)resources;
     (void)visible;
-    (void)loggingOn;
     if (!instanceName || fmuType != fmi2CoSimulation || !fmuGUID ||
         strcmp(fmuGUID, MODEL_GUID) != 0) {
         if (functions && functions->logger)
@@ -269,6 +311,8 @@ FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     if (!c)
         return NULL;
     c->name = dup(instanceName);
+    c->logging_on = loggingOn != 0;
+    c->warnings_listed = 1;
     if (functions) {
         c->logger = (void (*)(void *, const char *, int, const char *, const char *, ...))
                         functions->logger;
@@ -291,13 +335,18 @@ FMI2_EXPORT void fmi2FreeInstance(fmi2Component comp)
     free(c);
 }
 
-FMI2_EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
+/* Error messages always reach the logger; the others while logging is on for their
+   category (all categories when none is named), as the Python FMUs' binary does. */
+FMI2_EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean on, size_t n,
                                            const fmi2String categories[])
 {
-    (void)c;
-    (void)on;
-    (void)n;
-    (void)categories;
+    Instance *c = comp;
+    size_t k;
+    c->logging_on = on != 0;
+    c->warnings_listed = n == 0;
+    for (k = 0; k < n; k++)
+        if (categories && categories[k] && strcmp(categories[k], "logStatusWarning") == 0)
+            c->warnings_listed = 1;
     return fmi2OK;
 }
 
@@ -339,6 +388,8 @@ FMI2_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component comp)
     err.message[0] = 0;
     if (!params(c, &err))
         c->init_error = fault(c, "%s", err.message);
+    else
+        model_initialize(c);
     set_mode(c, M_STEP);
     return c->init_error || first_bad(c) ? fmi2Error : fmi2OK;
 }
@@ -584,6 +635,8 @@ FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h,
     Instance *c = comp;
     char buf[256], *own, a[32], b[32], *m;
     const char *refusal = step_refusal(c, t, h, buf, &own);
+    pmlm_error err;
+    int retry = 0;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (refusal) {
         int discard = refusal == c->out_error && c->out_retry;
@@ -595,9 +648,24 @@ FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h,
         free(own);
         return discard ? fmi2Discard : fmi2Error;
     }
+    c->t = t;
+    err.message[0] = 0;
+    if (model_step(c, t, h, &err, &retry) != PMLM_OK) {
+        pmlm_repr(t, a);
+        pmlm_repr(h, b);
+        if (retry)
+            m = fault(c, "doStep(%s, %s) discarded: %s", a, b, err.message);
+        else
+            m = fault(c, "%s", err.message);
+        free(m);
+        return retry ? fmi2Discard : fmi2Error;
+    }
     c->t = t + h;
-    c->have_vals = 0;
-    set_str(&c->out_error, NULL);
+    memset(c->has_der, 0, sizeof c->has_der);
+    if (MODEL_TIME_DEPENDENT_OUTPUTS) {
+        c->have_vals = 0;
+        set_str(&c->out_error, NULL);
+    }
     return fmi2OK;
 }
 
@@ -650,20 +718,67 @@ FMI2_EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, fmi2StatusKind s, fm
     return no_status(c, s);
 }
 
-/* ---- input and output derivatives (declared by neither model here) ------------------- */
+/* ---- input and output derivatives (FMI 2.0 section 4.2.1) --------------------------- */
+
+/* _derivative_refs: each vr a Real input (inputs) or output, of order 1..MODEL_MAX_ORDER
+   (the order 1 only here); otherwise log why and return 0. */
+static int derivative_refs(Instance *c, const char *call, const fmi2ValueReference vr[],
+                           size_t n, const fmi2Integer order[], int inputs)
+{
+    size_t k;
+    for (k = 0; k < n; k++) {
+        int ok = vr[k] < N_VARIABLES && VARIABLES[vr[k]].type == T_REAL &&
+                 VARIABLES[vr[k]].causality == (inputs ? C_INPUT : C_OUTPUT);
+        if (!ok) {
+            if (vr[k] < N_VARIABLES)
+                free(fault(c, "%s: variable %s (value reference %u) is not a Real %s", call,
+                           VARIABLES[vr[k]].name, vr[k], inputs ? "input" : "output"));
+            else
+                free(fault(c, "%s: no variable has value reference %u", call, vr[k]));
+            return 0;
+        }
+        if (!(1 <= order[k] && order[k] <= (inputs ? 1 : MODEL_MAX_ORDER))) {
+            free(fault(c, "%s: order %d of %s is not supported (this FMU provides order 1)",
+                       call, order[k], VARIABLES[vr[k]].name));
+            return 0;
+        }
+    }
+    return 1;
+}
 
 FMI2_EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp,
                                                    const fmi2ValueReference vr[], size_t n,
                                                    const fmi2Integer order[],
                                                    const fmi2Real value[])
 {
-    (void)vr;
-    (void)n;
-    (void)order;
-    (void)value;
-    free(fault(comp, "fmi2SetRealInputDerivatives: this FMU does not interpolate its inputs "
-               "(canInterpolateInputs is false)"));
-    return fmi2Error;
+    static const char call[] = "fmi2SetRealInputDerivatives";
+    Instance *c = comp;
+    size_t k;
+    if (!MODEL_CAN_INTERPOLATE) {
+        free(fault(c, "%s: this FMU does not interpolate its inputs (canInterpolateInputs is "
+                   "false)", call));
+        return fmi2Error;
+    }
+    if (c->mode != M_INITIALIZATION && c->mode != M_STEP) {
+        free(fault(c, "%s called %s", call, c->mode == M_TERMINATED ? "after terminate"
+                                                                    : "before initialisation"));
+        return fmi2Error;
+    }
+    if (!derivative_refs(c, call, vr, n, order, 1))
+        return fmi2Error;
+    for (k = 0; k < n; k++)
+        if (!isfinite(value[k])) {
+            char r[32];
+            pmlm_repr(value[k], r);
+            free(fault(c, "%s: the rate of input %s = %s is not a finite number", call,
+                       VARIABLES[vr[k]].name, r));
+            return fmi2Error;
+        }
+    for (k = 0; k < n; k++) {
+        c->has_der[vr[k]] = value[k] != 0.0;
+        c->der[vr[k]] = value[k];
+    }
+    return fmi2OK;
 }
 
 FMI2_EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp,
@@ -671,13 +786,47 @@ FMI2_EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp,
                                                     const fmi2Integer order[],
                                                     fmi2Real value[])
 {
-    (void)vr;
-    (void)n;
-    (void)order;
-    (void)value;
-    free(fault(comp, "fmi2GetRealOutputDerivatives: this FMU provides no output derivatives "
-               "(maxOutputDerivativeOrder is 0)"));
-    return fmi2Error;
+    static const char call[] = "fmi2GetRealOutputDerivatives";
+    Instance *c = comp;
+    double rates[N_OUTPUTS + 1];
+    pmlm_error err;
+    const void *po;
+    size_t k;
+    if (MODEL_MAX_ORDER < 1) {
+        free(fault(c, "%s: this FMU provides no output derivatives (maxOutputDerivativeOrder "
+                   "is 0)", call));
+        return fmi2Error;
+    }
+    if (c->mode != M_STEP) {
+        free(fault(c, "%s called %s", call, c->mode == M_TERMINATED
+                                                ? "after terminate"
+                                                : "before exitInitializationMode"));
+        return fmi2Error;
+    }
+    if (!derivative_refs(c, call, vr, n, order, 0))
+        return fmi2Error;
+    if (c->have_vals && c->out_error) {
+        free(fault(c, "%s: the outputs cannot be computed: %s", call, c->out_error));
+        return fmi2Error;
+    }
+    err.message[0] = 0;
+    po = params(c, &err);
+    if (!po || model_output_rates(c, po, rates, &err) != PMLM_OK) {
+        free(fault(c, "%s: %s", call, err.message));
+        return fmi2Error;
+    }
+    for (k = 0; k < n; k++) {
+        double x = rates[out_slot(vr[k])];
+        if (!isfinite(x)) {
+            char r[32];
+            pmlm_repr(x, r);
+            free(fault(c, "%s: the rate of output %s = %s is not a finite number", call,
+                       VARIABLES[vr[k]].name, r));
+            return fmi2Error;
+        }
+        value[k] = x;
+    }
+    return fmi2OK;
 }
 
 FMI2_EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp,
@@ -730,6 +879,9 @@ static void copy_values(Instance *to, const Instance *from)
     to->have_vals = from->have_vals;
     memcpy(to->vals, from->vals, sizeof to->vals);
     memcpy(to->last, from->last, sizeof to->last);
+    memcpy(to->has_der, from->has_der, sizeof to->has_der);
+    memcpy(to->der, from->der, sizeof to->der);
+    to->flag = from->flag;
 }
 
 static void free_copy(Instance *c)
@@ -853,6 +1005,9 @@ static void serialize(Buf *b, const Instance *c)
     put(b, &c->seq, sizeof c->seq);
     put_str(b, c->init_error);
     put(b, c->last, sizeof c->last);
+    put(b, c->has_der, sizeof c->has_der);
+    put(b, c->der, sizeof c->der);
+    put(b, &c->flag, sizeof c->flag);
 }
 
 FMI2_EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate state,
@@ -912,6 +1067,9 @@ FMI2_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byt
     take(&b, &s->copy.seq, sizeof s->copy.seq);
     s->copy.init_error = take_str(&b);
     take(&b, s->copy.last, sizeof s->copy.last);
+    take(&b, s->copy.has_der, sizeof s->copy.has_der);
+    take(&b, s->copy.der, sizeof s->copy.der);
+    take(&b, &s->copy.flag, sizeof s->copy.flag);
     if (!b.ok || b.n != size || s->copy.mode < M_INSTANTIATED || s->copy.mode > M_TERMINATED) {
         free_copy(&s->copy);
         free(s);

@@ -38,6 +38,7 @@ typedef struct Instance {
     void (*logger)(void *, const char *, int, const char *, const char *, ...);
     double t;
     int mode, initialized;
+    int logging_on, warnings_listed; /* SetDebugLogging: messages below Error pass if both */
     pmlm_value val[N_VARIABLES];
     char *bad[N_BAD];
     unsigned long bad_seq[N_BAD], seq;
@@ -46,6 +47,9 @@ typedef struct Instance {
     int have_vals;                /* the outputs at this point are computed */
     double vals[N_OUTPUTS + 1], last[N_OUTPUTS + 1];
     void *po;                     /* the core's parameter object (model_parameters) */
+    int has_der[N_VARIABLES];     /* the rates of Real inputs for the next doStep */
+    double der[N_VARIABLES];
+    int flag;                     /* the model's own state (a controller's "above") */
 } Instance;
 
 /* Build and check the core's parameter object from comp->val (Python _parameters());
@@ -54,5 +58,23 @@ void *model_parameters(Instance *comp, pmlm_error *err);
 void model_free_parameters(void *po);
 /* Every output at the current point, in table order (_compute_all). */
 pmlm_status model_outputs(Instance *comp, const void *po, double *out, pmlm_error *err);
+
+/* What the model does at exitInitializationMode once its parameters are valid. */
+void model_initialize(Instance *comp);
+/* _shorter_step_may_succeed for a core error of model_outputs. */
+int model_shorter_step(const pmlm_error *err);
+/* _step: advance from t to t + h; on failure *retry says whether a shorter step may pass. */
+pmlm_status model_step(Instance *comp, double t, double h, pmlm_error *err, int *retry);
+/* _output_rates: the time derivative of every output at the current point. */
+pmlm_status model_output_rates(Instance *comp, const void *po, double *rates,
+                               pmlm_error *err);
+/* 0: the outputs depend on the inputs and parameters only (not on time or state). */
+extern const int MODEL_TIME_DEPENDENT_OUTPUTS;
+
+/* From the glue, for the model files: the outputs at the current point (computed once),
+   a warning logged as the Python FMUs log it, the rate of an input for this doStep. */
+void pmlm_compute(Instance *comp);
+void pmlm_warning(Instance *comp, const char *format, ...);
+double pmlm_rate(const Instance *comp, int vr, double otherwise);
 
 #endif

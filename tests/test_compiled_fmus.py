@@ -1,0 +1,260 @@
+"""The compiled FMUs (pmlm_model.fmus.compiled, ``pmlm build --native``): no Python inside.
+
+Each is built, passes fmpy validate, needs only libc and libm, and answers the same FMI
+calls as its Python twin FMU with the same numbers bit for bit, the same statuses and the
+same logged reasons (the refusals of fmu_src/fmu_support.py). Skipped without a C
+compiler.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from pmlm_model.fmus import compiled
+from pmlm_model.fmus.builder import build_fmus
+from pmlm_model.interfaces import INTERFACES, OUTPUT
+
+pytestmark = [
+    pytest.mark.skipif(sys.platform != "linux", reason="the linux64 binaries only"),
+    pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler"),
+]
+
+#: The note the Python FMUs' binary logs after each FmiError (not a reason of its own).
+_WRAPPER_NOTE = "the reason is the error message logged before this one"
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory) -> dict[str, tuple[Path, Path]]:
+    """Model -> (native FMU, Python FMU)."""
+    root = tmp_path_factory.mktemp("compiled")
+    native = compiled.build_native_fmus(dest=root / "native")
+    python = build_fmus(list(compiled.NATIVE_MODELS), dest=root / "python")
+    return {p.stem: (p, q) for p, q in zip(native, python)}
+
+
+class Driver:
+    """One FMU instance in fmpy; every call records (call, status, values) and the log."""
+
+    def __init__(self, path: Path, tmp: Path):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackLoggerTYPE
+
+        self.md = read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.log: list[tuple[int, str]] = []
+        self.calls: list[tuple] = []
+        unzip = extract(str(path), unzipdir=str(tmp))
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName="twin")
+
+        def logger(env, name, status, category, message):
+            text = message.decode()
+            if _WRAPPER_NOTE not in text:
+                self.log.append((status, text))
+
+        from fmpy.fmi2 import (
+            calloc,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            free,
+        )
+
+        cb = self._cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.fmu.instantiate(callbacks=cb)
+
+    def call(self, name: str, *args):
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            out = getattr(self.fmu, name)(*args)
+            status = 0
+        except FMICallException as exc:
+            out, status = None, exc.status
+        if isinstance(out, list):
+            out = [float(x).hex() if isinstance(x, float) else x for x in out]
+        self.calls.append((name, status, out))
+        return out
+
+    def close(self):
+        self.fmu.freeInstance()
+
+
+def _pair(fmus, model, tmp_path):
+    native, python = fmus[model]
+    return Driver(native, tmp_path / "n"), Driver(python, tmp_path / "p")
+
+
+def _same(a: Driver, b: Driver) -> None:
+    assert a.calls == b.calls
+    assert a.log == b.log
+
+
+def test_validate_and_layout(fmus):
+    from fmpy.validation import validate_fmu
+
+    for model, (native, python) in fmus.items():
+        assert validate_fmu(str(native)) == []
+        with zipfile.ZipFile(native) as zf:
+            names = set(zf.namelist())
+            md = zf.read("modelDescription.xml").decode()
+            so = zf.read(f"binaries/linux64/{model}.so")
+        assert 'needsExecutionTool="false"' in md
+        assert f'<File name="{compiled.builder._snake(model)}_fmu.c"' in md
+        assert {"sources/config.h", "sources/fmi2Functions.c", "sources/trajectory.c"} <= names
+        assert not any(n.startswith("resources/") for n in names)  # no Python inside
+        with zipfile.ZipFile(python) as zf:
+            assert _guid(zf.read("modelDescription.xml").decode()) != _guid(md)
+        lib = native.parent / f"{model}.so"
+        lib.write_bytes(so)
+        if shutil.which("readelf"):
+            dyn = subprocess.run(["readelf", "-d", str(lib)], capture_output=True, text=True)
+            needed = {line.split("[")[1].rstrip("]") for line in dyn.stdout.splitlines()
+                      if "(NEEDED)" in line}
+            assert needed <= {"libc.so.6", "libm.so.6"}, needed
+
+
+def _guid(md: str) -> str:
+    return md.split(' guid="', 1)[1].split('"', 1)[0]
+
+
+def test_config_header_from_the_table():
+    text = compiled.config_header("Disturbance", "{g}")
+    table = INTERFACES["Disturbance"].VARIABLES
+    for i, v in enumerate(table):
+        assert f"VR_{v.name} = {i}," in text
+    assert f"#define N_OUTPUTS {sum(v.causality == OUTPUT for v in table)}" in text
+    assert '"7,9,11,13"' in text  # the string start value
+    assert "0x1.999999999999ap-3" in text  # width 0.2 exactly
+
+
+def _run_common(a: Driver, b: Driver, steps, outputs, sets=()):
+    for d in (a, b):
+        for kind, name, value in sets:
+            d.call(f"set{kind}", [d.vr[name]], [value])
+        d.call("setupExperiment", None, 0.0)
+        d.call("enterInitializationMode")
+        d.call("exitInitializationMode")
+        t = 0.0
+        for h in steps:
+            d.call("getReal", [d.vr[n] for n in outputs])
+            d.call("doStep", t, h)
+            t += h
+        d.call("getReal", [d.vr[n] for n in outputs])
+
+
+@pytest.mark.parametrize("kind", [0, 1, 2])
+def test_trajectory_bit_for_bit(fmus, tmp_path, kind):
+    a, b = _pair(fmus, "Trajectory", tmp_path)
+    sets = [("Integer", "kind", kind), ("Real", "t0", 0.013), ("Real", "rise_time", 0.05),
+            ("Real", "omega", 3.7)]
+    _run_common(a, b, [1e-3] * 90 + [0.1, 0.7], ("y_ref", "y_ref_dot", "y_ref_ddot"), sets)
+    _same(a, b)
+    assert len(a.calls) > 180
+
+
+def test_disturbance_bit_for_bit(fmus, tmp_path):
+    a, b = _pair(fmus, "Disturbance", tmp_path)
+    sets = [("String", "start_times", "0.05 0.01, 0.2"), ("Real", "amplitude", 2.5),
+            ("Boolean", "alternate", True), ("Real", "width", 0.03)]
+    _run_common(a, b, [1e-3] * 300, ("F_ext",), sets)
+    _same(a, b)
+    values = [c[2][0] for c in a.calls if c[0] == "getReal"]
+    assert len({v for v in values}) > 20  # the pulses were seen
+
+
+def test_controller_bit_for_bit(fmus, tmp_path):
+    a, b = _pair(fmus, "RobustBoundedController", tmp_path)
+    outs = ("v", "e", "x", "x_ref", "rho", "h_stable")
+    ins = ("y", "y_dot", "y_ref", "y_ref_dot", "y_ref_ddot")
+    for d in (a, b):
+        d.call("setDebugLogging", True, ["logStatusWarning"])
+        d.call("setupExperiment", None, 0.0)
+        d.call("enterInitializationMode")
+        d.call("exitInitializationMode")
+        t, h = 0.0, 1e-4
+        for k in range(200):
+            y = 0.09 * math.sin(0.05 * k)
+            d.call("setReal", [d.vr[n] for n in ins],
+                   [y, 0.01 * math.cos(0.05 * k), 0.1 * math.sin(0.04 * k), 0.002, -0.001])
+            d.call("getReal", [d.vr[n] for n in outs])
+            d.call("setRealInputDerivatives", [d.vr["y"]], [1], [0.5])
+            d.call("getRealOutputDerivatives", [d.vr["v"], d.vr["rho"]], [1, 1])
+            d.call("doStep", t, h if k % 50 else 0.5)  # 0.5 s: above h_stable, a warning
+            t += h if k % 50 else 0.5
+        # y outside the bound: a discarded step; then a bad gain, a fixed parameter
+        d.call("setReal", [d.vr["y"]], [5.0])
+        d.call("getReal", [d.vr["v"]])
+        d.call("doStep", t, h)
+        d.call("setReal", [d.vr["Kp"]], [2.0])
+        d.call("doStep", t, h)
+        d.call("getRealOutputDerivatives", [d.vr["y"]], [1])
+        d.call("getRealOutputDerivatives", [d.vr["v"]], [2])
+    _same(a, b)
+    statuses = [c[1] for c in a.calls]
+    assert 2 in statuses and 3 in statuses  # a discard and an error were compared
+    assert any(s == 1 for s, _ in a.log)  # the h_stable warning
+
+
+def test_refusals_same_messages(fmus, tmp_path):
+    a, b = _pair(fmus, "Disturbance", tmp_path)
+    for d in (a, b):
+        d.call("doStep", 0.0, 1e-3)  # before initialisation
+        d.call("setReal", [d.vr["width"]], [-1.0])  # below its min
+        d.call("setReal", [d.vr["width"]], [math.inf])
+        d.call("setInteger", [d.vr["shape"]], [7])  # above its max
+        d.call("setReal", [99], [1.0])  # no such variable
+        d.call("setReal", [d.vr["shape"]], [1.0])  # an Integer
+        d.call("setReal", [d.vr["F_ext"]], [1.0])  # an output
+        d.call("getInteger", [d.vr["width"]])
+        d.call("setString", [d.vr["start_times"]], ["1, x"])
+        d.call("setupExperiment", None, 0.0)
+        d.call("enterInitializationMode")
+        d.call("exitInitializationMode")
+        d.call("doStep", 0.0, 1e-3)  # the refused calls first, then the bad value
+        d.call("doStep", 0.0, 1e-3)
+        d.call("doStep", 0.5, 1e-3)  # not the current time
+        d.call("doStep", 0.0, -1.0)
+        d.call("setReal", [d.vr["amplitude"]], [1.0])  # fixed now
+        d.call("doStep", 0.0, 1e-3)
+        d.call("getReal", [d.vr["F_ext"]])
+        d.call("terminate")
+        d.call("doStep", 0.0, 1e-3)
+    _same(a, b)
+    assert len(a.log) >= 12
+
+
+def test_fmu_state_roll_back_and_serialize(fmus, tmp_path):
+    a, b = _pair(fmus, "Trajectory", tmp_path)
+    outs = ("y_ref", "y_ref_dot")
+    for d in (a, b):
+        d.call("setInteger", [d.vr["kind"]], [1])
+        d.call("setupExperiment", None, 0.0)
+        d.call("enterInitializationMode")
+        d.call("exitInitializationMode")
+        d.call("doStep", 0.0, 0.25)
+        s = d.fmu.getFMUstate()
+        blob = d.fmu.serializeFMUstate(s)
+        d.call("doStep", 0.25, 0.5)
+        d.call("getReal", [d.vr[n] for n in outs])
+        d.fmu.setFMUstate(s)
+        d.call("getReal", [d.vr[n] for n in outs])
+        d.call("doStep", 0.25, 0.125)
+        d.call("getReal", [d.vr[n] for n in outs])
+        s2 = d.fmu.deSerializeFMUstate(blob)
+        d.fmu.setFMUstate(s2)
+        d.call("getReal", [d.vr[n] for n in outs])
+        d.fmu.freeFMUstate(s)
+        d.fmu.freeFMUstate(s2)
+    _same(a, b)
