@@ -111,7 +111,7 @@ def test_validate_and_layout(fmus):
             md = zf.read("modelDescription.xml").decode()
             so = zf.read(f"binaries/linux64/{model}.so")
         assert 'needsExecutionTool="false"' in md
-        assert f'<File name="{compiled.builder._snake(model)}_fmu.c"' in md
+        assert f'<File name="{compiled.model_file(model)}"' in md
         assert {"sources/config.h", "sources/fmi2Functions.c", "sources/trajectory.c"} <= names
         assert not any(n.startswith("resources/") for n in names)  # no Python inside
         with zipfile.ZipFile(python) as zf:
@@ -258,3 +258,92 @@ def test_fmu_state_roll_back_and_serialize(fmus, tmp_path):
         d.fmu.freeFMUstate(s)
         d.fmu.freeFMUstate(s2)
     _same(a, b)
+
+
+@pytest.mark.parametrize("integrator", [1, 0])
+def test_plant_bit_for_bit(fmus, tmp_path, integrator):
+    """RODAS3 (h_next carried between doSteps and in the FMU state) and RK4, held and
+    ramped inputs, output derivatives, a rollback through a serialized state, a refused
+    input."""
+    a, b = _pair(fmus, "PMLMPlant", tmp_path)
+    outs = ("y", "y_dot", "y_ddot", "F_fric", "F_ripple", "m_actual")
+    for d in (a, b):
+        d.call("setInteger", [d.vr["integrator"]], [integrator])
+        d.call("setReal", [d.vr["h_int"]], [2e-4])
+        d.call("setReal", [d.vr["dm_amp"]], [0.3])
+        d.call("setupExperiment", None, 0.0)
+        d.call("enterInitializationMode")
+        d.call("exitInitializationMode")
+        t, h = 0.0, 1e-3
+        for k in range(120):
+            d.call("setReal", [d.vr["v"], d.vr["F_ext"]], [2.0 * math.sin(0.1 * k), 0.5])
+            if k % 3 == 0:
+                d.call("setRealInputDerivatives", [d.vr["v"], d.vr["F_ext"]], [1, 1],
+                       [40.0, -3.0])
+            d.call("getReal", [d.vr["y"], d.vr["y_dot"]])
+            d.call("getRealOutputDerivatives", [d.vr["y"], d.vr["y_dot"]], [1, 1])
+            d.call("getRealOutputDerivatives", [d.vr["y_ddot"], d.vr["m_actual"]], [1, 1])
+            if k == 60:
+                s = d.fmu.getFMUstate()
+            d.call("doStep", t, h)
+            t += h
+            d.call("getReal", [d.vr[n] for n in outs])
+            d.call("getReal", [d.vr["v"], d.vr["F_ext"]])  # the ramps' ends
+        d.fmu.setFMUstate(s)
+        blob = d.fmu.serializeFMUstate(s)
+        d.fmu.freeFMUstate(s)
+        s = d.fmu.deSerializeFMUstate(blob)
+        d.fmu.setFMUstate(s)
+        d.fmu.freeFMUstate(s)
+        t = 0.060
+        for _ in range(10):
+            d.call("doStep", t, 2.5e-3)
+            t += 2.5e-3
+            d.call("getReal", [d.vr[n] for n in outs])
+        d.call("setReal", [d.vr["v"]], [math.nan])  # refused: the next doStep fails
+        d.call("doStep", t, 1e-3)
+        d.call("setReal", [d.vr["v"]], [1.0])
+        d.call("doStep", t, 1e-3)
+        d.call("getReal", [d.vr[n] for n in outs])
+    _same(a, b)
+    assert len({c[2][0] for c in a.calls if c[0] == "getReal" and len(c[2]) == 6}) > 100
+    assert 3 in [c[1] for c in a.calls]  # the refusal was compared
+
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, "-m", "pmlm_model.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=REPO, timeout=300)
+
+
+def test_cli_build_native(tmp_path):
+    run = _run("build", "--native", "Trajectory", "--dest", tmp_path)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == str(tmp_path / "Trajectory.fmu")
+    assert compiled.is_native(tmp_path / "Trajectory.fmu")
+    run = _run("build", "--native", "--fmi", "3", "--dest", tmp_path)
+    assert run.returncode == 2
+    assert "--fmi 3" in run.stderr and "Traceback" not in run.stderr
+    (tmp_path / "Disturbance.fmu").write_text("not mine")
+    run = _run("build", "--native", "Disturbance", "--dest", tmp_path)
+    assert run.returncode == 2 and "Traceback" not in run.stderr, run.stderr
+    assert (tmp_path / "Disturbance.fmu").read_text() == "not mine"
+
+
+def test_quickstart_through_the_master_byte_identical(fmus, tmp_path):
+    """pmlm run --fmu-dir on the compiled FMUs: the Python FMUs' timeseries.csv, byte for
+    byte, and the compiled FMUs are used as they are (not rebuilt as Python FMUs)."""
+    native_dir = next(iter(fmus.values()))[0].parent
+    python_dir = next(iter(fmus.values()))[1].parent
+    out = {}
+    for kind, folder in (("native", native_dir), ("python", python_dir)):
+        run = _run("run", "scenarios/quickstart.toml", "--fmu-dir", folder, "--no-plots",
+                   "--out", tmp_path / kind)
+        assert run.returncode == 0, run.stderr
+        assert "rebuilding" not in run.stderr
+        out[kind] = (tmp_path / kind / "timeseries.csv").read_bytes()
+    assert out["native"] == out["python"]
+    for n in fmus:
+        assert compiled.is_native(native_dir / f"{n}.fmu")

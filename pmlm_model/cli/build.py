@@ -20,6 +20,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
             writable_dir(args.dest, "--dest")
     except ScenarioError as exc:
         return bad_input(exc)
+    if args.native:
+        return _build_native(args)
     if args.fmi == "3":
         return _build3(args)
     try:
@@ -28,6 +30,29 @@ def _cmd_build(args: argparse.Namespace) -> int:
     except ForeignFmuError as exc:  # bad input: a user's file in the way, nothing built
         return bad_input(exc)
     except BuildError as exc:
+        error(exc)
+        return EXIT_FAIL
+    for p in paths:
+        print(p)
+    return EXIT_OK
+
+
+def _build_native(args: argparse.Namespace) -> int:
+    """The compiled FMI 2.0 co-simulation FMUs (no Python inside; pmlm_model.fmus.compiled)."""
+    from ..fmus.builder import BuildError, ForeignFmuError
+    from ..fmus.compiled import build_native_fmus
+
+    for flag, given in (("--fmi 3", args.fmi == "3"),
+                        ("--no-execution-tool", args.no_execution_tool)):
+        if given:
+            return bad_input(ScenarioError("command line", flag,
+                                           f"no {flag} with --native (the compiled FMUs are "
+                                           'FMI 2.0 with needsExecutionTool="false")'))
+    try:
+        paths = build_native_fmus(args.names or None, dest=args.dest)
+    except ForeignFmuError as exc:
+        return bad_input(exc)
+    except BuildError as exc:  # also no C compiler
         error(exc)
         return EXIT_FAIL
     for p in paths:
@@ -75,6 +100,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "flag, e.g. PyFMI); the FMUs still need a Python 3.10+ on the "
                         "machine (docs/fmus.md); default folder: the cache's "
                         "no-execution-tool/")
+    p.add_argument("--native", action="store_true",
+                   help="compiled FMI 2.0 co-simulation FMUs that need no Python (built with "
+                        "$CC or cc; sources/ inside); default folder: the cache's native/; "
+                        "run them with pmlm run --fmu-dir DEST")
     p.add_argument("--fmi", choices=("2", "3"), default="2",
                    help="FMI version: 2 (default: the co-simulation FMUs) or 3 (the FMI 3.0 "
                         "Model Exchange and co-simulation variants, into DEST/me and DEST/cs; "

@@ -559,7 +559,8 @@ def ensure_fmus(dest: str | Path | None = None) -> dict[str, Path]:
     (pmlm_model.fmus.cache.problem); so is a corrupt one in the cache. In a folder given
     by the user, a file that is not an FMU this builder wrote (another tool's FMU, a
     corrupt file, a symlink to an out-of-date FMU) is never replaced: ForeignFmuError,
-    before anything is built.
+    before anything is built. A compiled FMU there (``pmlm build --native``,
+    pmlm_model.fmus.compiled) is used as it is, and rebuilt compiled when stale.
     """
     from .cache import cache_dir, problem
 
@@ -568,16 +569,29 @@ def ensure_fmus(dest: str | Path | None = None) -> dict[str, Path]:
     dest = cache.trusted_dir(Path(dest) if dest is not None else cache_dir(digest))
     out = {}
     stale = []
+    native = []  # compiled FMUs (pmlm build --native) in a user's folder: kept compiled
     for n in FMU_NAMES:
         path = dest / f"{n}.fmu"
         out[n] = path
         why = problem(path, _guid(digest, n))
         if why is not None and user_folder:
+            from . import compiled
+
+            if compiled.is_native(path):
+                why = problem(path, compiled.native_guid(n))
+                if why is not None:
+                    print(f"pmlm: rebuilding {path}: {why}", file=sys.stderr)
+                    native.append(n)
+                continue
             _refuse_foreign(path)
         if why is not None:
             if why != "missing":
                 print(f"pmlm: rebuilding {path}: {why}", file=sys.stderr)
             stale.append(n)
+    if native:
+        from . import compiled
+
+        compiled.build_native_fmus(native, dest)
     if stale:
         try:
             dest.mkdir(parents=True, exist_ok=True)

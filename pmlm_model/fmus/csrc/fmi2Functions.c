@@ -180,30 +180,47 @@ static void *params(Instance *c, pmlm_error *err)
     return c->po;
 }
 
-/* _output: compute every output at a new point once; a failure keeps the last finite
-   values and is logged once. */
-static void compute(Instance *c)
+/* _new_point: the outputs of a new point, none computed but what the model knows at
+   once (model_fresh_outputs). */
+static void new_point(Instance *c)
+{
+    if (c->have_vals)
+        return;
+    c->have_vals = 1;
+    memset(c->known, 0, sizeof c->known);
+    set_str(&c->out_error, NULL);
+    c->out_retry = 0;
+    model_fresh_outputs(c, c->vals, c->known);
+}
+
+/* _output: output `slot` at the current point; the first one not known computes the
+   others not yet known (once per point); a failure keeps their last finite values and
+   is logged once. */
+static double output(Instance *c, int slot)
 {
     double out[N_OUTPUTS + 1];
     pmlm_error err;
     const void *po;
     int j, k;
-    if (c->have_vals)
-        return;
-    c->have_vals = 1;
-    set_str(&c->out_error, NULL);
-    c->out_retry = 0;
+    new_point(c);
+    if (c->known[slot])
+        return c->vals[slot];
     err.status = PMLM_OK;
     err.message[0] = 0;
     po = params(c, &err);
     if (!po || model_outputs(c, po, out, &err) != PMLM_OK) {
         for (j = 0; j < N_OUTPUTS; j++)
-            c->vals[j] = c->last[j];
+            if (!c->known[j]) {
+                c->vals[j] = c->last[j];
+                c->known[j] = 1;
+            }
         c->out_retry = model_shorter_step(&err);
         c->out_error = fault(c, "%s", err.message);
-        return;
+        return c->vals[slot];
     }
     for (j = 0, k = -1; j < N_OUTPUTS; j++) {
+        if (c->known[j])
+            continue;
         if (!isfinite(out[j])) {
             if (k < 0)
                 k = j;
@@ -211,6 +228,7 @@ static void compute(Instance *c)
         } else
             c->last[j] = out[j];
         c->vals[j] = out[j];
+        c->known[j] = 1;
     }
     if (k >= 0) {
         char r[32];
@@ -222,9 +240,12 @@ static void compute(Instance *c)
         c->out_error = fault(c, "output %s = %s is not a finite number", VARIABLES[vr].name,
                              r);
     }
+    return c->vals[slot];
 }
 
-void pmlm_compute(Instance *c) { compute(c); }
+double pmlm_output(Instance *c, int slot) { return output(c, slot); }
+
+const void *pmlm_params(Instance *c, pmlm_error *err) { return params(c, err); }
 
 void pmlm_warning(Instance *c, const char *format, ...)
 {
@@ -386,10 +407,8 @@ FMI2_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component comp)
     c->have_vals = 0;
     invalidate(c);
     err.message[0] = 0;
-    if (!params(c, &err))
+    if (!params(c, &err) || model_initialize(c, c->po, &err) != PMLM_OK)
         c->init_error = fault(c, "%s", err.message);
-    else
-        model_initialize(c);
     set_mode(c, M_STEP);
     return c->init_error || first_bad(c) ? fmi2Error : fmi2OK;
 }
@@ -429,8 +448,7 @@ static fmi2Status get(Instance *c, int type, const fmi2ValueReference vr[], size
             unknown(c, "Get", vr[k], type);
             out[k].s = "";
         } else if (VARIABLES[vr[k]].causality == C_OUTPUT) {
-            compute(c);
-            out[k].r = c->vals[out_slot(vr[k])];
+            out[k].r = output(c, out_slot(vr[k]));
         } else
             out[k] = c->val[vr[k]];
     }
@@ -811,7 +829,7 @@ FMI2_EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp,
     }
     err.message[0] = 0;
     po = params(c, &err);
-    if (!po || model_output_rates(c, po, rates, &err) != PMLM_OK) {
+    if (!po || model_output_rates(c, po, vr, n, rates, &err) != PMLM_OK) {
         free(fault(c, "%s: %s", call, err.message));
         return fmi2Error;
     }
@@ -879,6 +897,9 @@ static void copy_values(Instance *to, const Instance *from)
     to->have_vals = from->have_vals;
     memcpy(to->vals, from->vals, sizeof to->vals);
     memcpy(to->last, from->last, sizeof to->last);
+    memcpy(to->known, from->known, sizeof to->known);
+    memcpy(to->xs, from->xs, sizeof to->xs);
+    to->has_h_next = from->has_h_next;
     memcpy(to->has_der, from->has_der, sizeof to->has_der);
     memcpy(to->der, from->der, sizeof to->der);
     to->flag = from->flag;
@@ -1008,6 +1029,8 @@ static void serialize(Buf *b, const Instance *c)
     put(b, c->has_der, sizeof c->has_der);
     put(b, c->der, sizeof c->der);
     put(b, &c->flag, sizeof c->flag);
+    put(b, c->xs, sizeof c->xs);
+    put(b, &c->has_h_next, sizeof c->has_h_next);
 }
 
 FMI2_EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate state,
@@ -1070,6 +1093,8 @@ FMI2_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byt
     take(&b, s->copy.has_der, sizeof s->copy.has_der);
     take(&b, s->copy.der, sizeof s->copy.der);
     take(&b, &s->copy.flag, sizeof s->copy.flag);
+    take(&b, s->copy.xs, sizeof s->copy.xs);
+    take(&b, &s->copy.has_h_next, sizeof s->copy.has_h_next);
     if (!b.ok || b.n != size || s->copy.mode < M_INSTANTIATED || s->copy.mode > M_TERMINATED) {
         free_copy(&s->copy);
         free(s);

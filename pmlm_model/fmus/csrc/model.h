@@ -44,12 +44,16 @@ typedef struct Instance {
     unsigned long bad_seq[N_BAD], seq;
     char *init_error, *refused, *out_error;
     int out_retry;
-    int have_vals;                /* the outputs at this point are computed */
+    int have_vals;                /* a point exists: vals[j] is valid where known[j] */
+    int known[N_OUTPUTS + 1];
     double vals[N_OUTPUTS + 1], last[N_OUTPUTS + 1];
     void *po;                     /* the core's parameter object (model_parameters) */
     int has_der[N_VARIABLES];     /* the rates of Real inputs for the next doStep */
     double der[N_VARIABLES];
-    int flag;                     /* the model's own state (a controller's "above") */
+    /* the model's own state: a controller's "above" (flag); a plant's y, y_dot, h_next
+       (xs) and whether h_next is set */
+    int flag, has_h_next;
+    double xs[3];
 } Instance;
 
 /* Build and check the core's parameter object from comp->val (Python _parameters());
@@ -59,21 +63,26 @@ void model_free_parameters(void *po);
 /* Every output at the current point, in table order (_compute_all). */
 pmlm_status model_outputs(Instance *comp, const void *po, double *out, pmlm_error *err);
 
-/* What the model does at exitInitializationMode once its parameters are valid. */
-void model_initialize(Instance *comp);
+/* _initialize, once the parameters are valid (at exitInitializationMode). */
+pmlm_status model_initialize(Instance *comp, const void *po, pmlm_error *err);
+/* _fresh_outputs: set vals[j] and known[j] = 1 for the outputs known at a new point. */
+void model_fresh_outputs(Instance *comp, double *vals, int *known);
 /* _shorter_step_may_succeed for a core error of model_outputs. */
 int model_shorter_step(const pmlm_error *err);
 /* _step: advance from t to t + h; on failure *retry says whether a shorter step may pass. */
 pmlm_status model_step(Instance *comp, double t, double h, pmlm_error *err, int *retry);
-/* _output_rates: the time derivative of every output at the current point. */
-pmlm_status model_output_rates(Instance *comp, const void *po, double *rates,
-                               pmlm_error *err);
+/* _output_rates_of: the time derivatives of outputs at the current point, by slot.
+   The rates of the outputs vr[0..n) must be set (by output slot); others may be. */
+pmlm_status model_output_rates(Instance *comp, const void *po, const unsigned int *vr,
+                               size_t n, double *rates, pmlm_error *err);
 /* 0: the outputs depend on the inputs and parameters only (not on time or state). */
 extern const int MODEL_TIME_DEPENDENT_OUTPUTS;
 
 /* From the glue, for the model files: the outputs at the current point (computed once),
-   a warning logged as the Python FMUs log it, the rate of an input for this doStep. */
-void pmlm_compute(Instance *comp);
+   the parameter object (_params()), a warning logged as the Python FMUs log it, the
+   rate of an input for this doStep. */
+double pmlm_output(Instance *comp, int slot);
+const void *pmlm_params(Instance *comp, pmlm_error *err);
 void pmlm_warning(Instance *comp, const char *format, ...);
 double pmlm_rate(const Instance *comp, int vr, double otherwise);
 

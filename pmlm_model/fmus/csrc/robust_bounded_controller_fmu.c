@@ -67,11 +67,13 @@ pmlm_status model_outputs(Instance *comp, const void *po, double *out, pmlm_erro
     return PMLM_OK;
 }
 
-pmlm_status model_output_rates(Instance *comp, const void *po, double *rates,
-                               pmlm_error *err)
+pmlm_status model_output_rates(Instance *comp, const void *po, const unsigned int *vr,
+                               size_t n, double *rates, pmlm_error *err)
 {
     const pmlm_value *v = comp->val;
     pmlm_control_output o;
+    (void)vr;
+    (void)n;
     PMLM_CHECK(pmlm_control_rates(
         po, v[VR_y].r, v[VR_y_dot].r, v[VR_y_ref].r, v[VR_y_ref_dot].r, v[VR_y_ref_ddot].r,
         pmlm_rate(comp, VR_y, v[VR_y_dot].r), pmlm_rate(comp, VR_y_dot, 0.0),
@@ -88,7 +90,20 @@ int model_shorter_step(const pmlm_error *err)
     return err->status == PMLM_BOUND_ERROR && strncmp(err->message, "y = ", 4) == 0;
 }
 
-void model_initialize(Instance *comp) { comp->flag = 0; }
+pmlm_status model_initialize(Instance *comp, const void *po, pmlm_error *err)
+{
+    (void)po;
+    (void)err;
+    comp->flag = 0;
+    return PMLM_OK;
+}
+
+void model_fresh_outputs(Instance *comp, double *vals, int *known)
+{
+    (void)comp;
+    (void)vals;
+    (void)known;
+}
 
 /* _step: warn once per crossing when h exceeds h_stable. */
 pmlm_status model_step(Instance *comp, double t, double h, pmlm_error *err, int *retry)
@@ -96,8 +111,7 @@ pmlm_status model_step(Instance *comp, double t, double h, pmlm_error *err, int 
     double h_stable;
     char a[32], b[32];
     (void)t;
-    pmlm_compute(comp);
-    h_stable = comp->vals[VR_h_stable - VR_v];
+    h_stable = pmlm_output(comp, VR_h_stable - VR_v);
     if (comp->out_error) {
         *retry = comp->out_retry;
         return pmlm_fail(err, PMLM_PARAMETER_ERROR, "the outputs cannot be computed: %s",

@@ -31,7 +31,20 @@ pmlm_status model_outputs(Instance *comp, const void *po, double *out, pmlm_erro
     return PMLM_OK;
 }
 
-void model_initialize(Instance *comp) { (void)comp; }
+pmlm_status model_initialize(Instance *comp, const void *po, pmlm_error *err)
+{
+    (void)comp;
+    (void)po;
+    (void)err;
+    return PMLM_OK;
+}
+
+void model_fresh_outputs(Instance *comp, double *vals, int *known)
+{
+    (void)comp;
+    (void)vals;
+    (void)known;
+}
 
 int model_shorter_step(const pmlm_error *err)
 {
@@ -49,11 +62,13 @@ pmlm_status model_step(Instance *comp, double t, double h, pmlm_error *err, int 
     return PMLM_OK;
 }
 
-pmlm_status model_output_rates(Instance *comp, const void *po, double *rates,
-                               pmlm_error *err)
+pmlm_status model_output_rates(Instance *comp, const void *po, const unsigned int *vr,
+                               size_t n, double *rates, pmlm_error *err)
 {
     (void)comp;
     (void)po;
+    (void)vr;
+    (void)n;
     (void)rates;
     return pmlm_fail(err, PMLM_PARAMETER_ERROR, "no output derivatives");
 }
