@@ -9,6 +9,7 @@ compiler.
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -347,3 +348,55 @@ def test_quickstart_through_the_master_byte_identical(fmus, tmp_path):
     assert out["native"] == out["python"]
     for n in fmus:
         assert compiled.is_native(native_dir / f"{n}.fmu")
+
+
+def _host_cmd(exe: Path, fmu: Path, unzip: Path) -> list[str]:
+    from fmpy import read_model_description
+
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(unzip)
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    return [str(exe), str(unzip), "PMLMPlant", md.guid, "path", "400", "0.0005",
+            str(vr["v"]), str(vr["y"]), "12.0", "3.0"]
+
+
+def test_plain_c_host_with_no_python_reachable(fmus, tmp_path):
+    """The project's C host (pmlm_model/interop/c/pmlm_host.c) runs the compiled plant under
+    ``env -i`` (with every libpython hidden in a private mount namespace where root and
+    unshare allow it) and prints what it prints on the Python plant, digit for digit."""
+    sys.path.insert(0, str(REPO / "tests"))
+    from test_interop_c_host import compile_host
+
+    exe = compile_host(tmp_path)
+    native, python = fmus["PMLMPlant"]
+    cmd = _host_cmd(exe, native, tmp_path / "native")
+    prefix = ["env", "-i", "PATH=/nonexistent"]
+    if os.geteuid() == 0 and shutil.which("unshare"):
+        hide = [str(p) for d in ("/usr/lib/x86_64-linux-gnu", "/usr/lib", "/usr/local/lib",
+                                 "/lib/x86_64-linux-gnu")
+                for p in sorted(Path(d).glob("libpython3*.so*")) if p.is_file()]
+        hide.append(str(Path(sys.base_prefix) / "lib"))  # this interpreter's own folder
+        empty_file, empty_dir = tmp_path / "empty", tmp_path / "empty.d"
+        empty_file.write_bytes(b"")
+        empty_dir.mkdir()
+        mounts = " && ".join(
+            f"mount --bind '{empty_dir if Path(h).is_dir() else empty_file}' '{h}'"
+            for h in hide)
+        probe = subprocess.run(["unshare", "-m", "sh", "-c", mounts or "true"],
+                               capture_output=True, timeout=30)
+        if probe.returncode == 0:
+            prefix = ["unshare", "-m", "sh", "-c",
+                      f"{mounts or 'true'} && exec env -i PATH=/nonexistent \"$0\" \"$@\""]
+    out = subprocess.run([*prefix, *cmd], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    ref = subprocess.run(_host_cmd(exe, python, tmp_path / "python"), capture_output=True,
+                         text=True, timeout=120)
+    assert ref.returncode == 0, ref.stderr[-2000:]
+    assert len(out.stdout.splitlines()) == 401
+    assert out.stdout == ref.stdout
+    assert len({ln.split()[2] for ln in out.stdout.splitlines()}) > 300  # y moved
+    if prefix[0] == "unshare":  # there the Python plant finds no interpreter
+        hidden = subprocess.run([*prefix, *_host_cmd(exe, python, tmp_path / "python")],
+                                capture_output=True, text=True, timeout=120)
+        assert hidden.returncode == 5, hidden.stderr[-2000:]
