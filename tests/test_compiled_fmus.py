@@ -400,3 +400,28 @@ def test_plain_c_host_with_no_python_reachable(fmus, tmp_path):
         hidden = subprocess.run([*prefix, *_host_cmd(exe, python, tmp_path / "python")],
                                 capture_output=True, text=True, timeout=120)
         assert hidden.returncode == 5, hidden.stderr[-2000:]
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="fmpy compiles sources with cmake")
+def test_compile_from_sources_gives_the_same_numbers(fmus, tmp_path):
+    """fmpy's compile-from-source (fmpy.build.build_platform_binary: cmake and the
+    machine's compiler over <SourceFiles>) gives a plant that prints the shipped binary's
+    numbers in the C host, digit for digit."""
+    from fmpy.build import build_platform_binary
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from test_interop_c_host import compile_host
+
+    exe = compile_host(tmp_path)
+    native = fmus["PMLMPlant"][0]
+    shipped = _host_cmd(exe, native, tmp_path / "shipped")
+    rebuilt_dir = tmp_path / "rebuilt"
+    cmd = _host_cmd(exe, native, rebuilt_dir)
+    shutil.rmtree(rebuilt_dir / "binaries")
+    (tmp_path / "build").mkdir()
+    build_platform_binary(rebuilt_dir, build_dir=tmp_path / "build")
+    assert (rebuilt_dir / "binaries" / "linux64" / "PMLMPlant.so").is_file()
+    a = subprocess.run(shipped, capture_output=True, text=True, timeout=120)
+    b = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert a.returncode == 0 and b.returncode == 0, b.stderr[-2000:]
+    assert a.stdout == b.stdout and len(a.stdout.splitlines()) == 401
