@@ -11,21 +11,6 @@ typedef struct {
     pmlm_real times[];
 } params;
 
-/* Python's repr of a str (quotes and backslashes escaped). */
-static void str_repr(const char *s, char *out, size_t size)
-{
-    char q = strchr(s, '\'') && !strchr(s, '"') ? '"' : '\'';
-    size_t k = 0;
-    out[k++] = q;
-    for (; *s && k + 4 < size; s++) {
-        if (*s == '\\' || *s == q)
-            out[k++] = '\\';
-        out[k++] = *s;
-    }
-    out[k++] = q;
-    out[k] = 0;
-}
-
 static int cmp(const void *a, const void *b)
 {
     double x = *(const double *)a, y = *(const double *)b;
@@ -60,7 +45,7 @@ static pmlm_status parse_times(const char *text, pmlm_real **times, int *n, pmlm
     free(copy);
     if (bad || nonfinite) {
         free(out);
-        str_repr(text, quoted, sizeof quoted);
+        pmlm_str_repr(text, quoted, sizeof quoted);
         return pmlm_fail(err, PMLM_PARAMETER_ERROR, "parameter start_times = %s is invalid: "
                          "expected %s", quoted,
                          bad ? "numbers separated by commas or spaces" : "finite numbers");

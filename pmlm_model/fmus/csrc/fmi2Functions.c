@@ -68,7 +68,7 @@ static void set_str(char **slot, char *s)
 }
 
 /* Python's repr of a str (quotes and backslashes escaped). */
-static void str_repr(const char *s, char *out, size_t size)
+void pmlm_str_repr(const char *s, char *out, size_t size)
 {
     char q = strchr(s, '\'') && !strchr(s, '"') ? '"' : '\'';
     size_t k = 0;
@@ -92,7 +92,7 @@ static void value_repr(int type, const pmlm_value *v, char *out, size_t size)
     else if (type == T_BOOLEAN)
         snprintf(out, size, "%s", v->i ? "True" : "False");
     else
-        str_repr(v->s ? v->s : "", out, size);
+        pmlm_str_repr(v->s ? v->s : "", out, size);
 }
 
 /* FMI 2.0's logger takes a printf format: pass the message with each '%' doubled. */

@@ -83,6 +83,8 @@ extern const int MODEL_TIME_DEPENDENT_OUTPUTS;
    rate of an input for this doStep. */
 double pmlm_output(Instance *comp, int slot);
 const void *pmlm_params(Instance *comp, pmlm_error *err);
+/* Python's repr of a str, in out (size bytes). */
+void pmlm_str_repr(const char *s, char *out, size_t size);
 void pmlm_warning(Instance *comp, const char *format, ...);
 double pmlm_rate(const Instance *comp, int vr, double otherwise);
 
