@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -124,6 +125,11 @@ def test_validate_and_layout(fmus):
             needed = {line.split("[")[1].rstrip("]") for line in dyn.stdout.splitlines()
                       if "(NEEDED)" in line}
             assert needed <= {"libc.so.6", "libm.so.6"}, needed
+        if shutil.which("objdump") and compiled.compiler()[-1] == compiled.ZIG_TARGET:
+            dyn = subprocess.run(["objdump", "-T", str(lib)], capture_output=True, text=True)
+            versions = {tuple(map(int, v.split("."))) for v in
+                        re.findall(r"GLIBC_([0-9.]+)", dyn.stdout)}
+            assert versions and max(versions) <= (2, 17), versions
 
 
 def _guid(md: str) -> str:
@@ -425,3 +431,10 @@ def test_compile_from_sources_gives_the_same_numbers(fmus, tmp_path):
     b = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert a.returncode == 0 and b.returncode == 0, b.stderr[-2000:]
     assert a.stdout == b.stdout and len(a.stdout.splitlines()) == 401
+
+
+def test_rebuild_gives_the_same_bytes(fmus, tmp_path):
+    """No build path, date, build id or debug information in an FMU: built again
+    elsewhere, the same bytes."""
+    again = compiled.build_native_fmus(["Trajectory"], dest=tmp_path / "elsewhere")[0]
+    assert again.read_bytes() == fmus["Trajectory"][0].read_bytes()

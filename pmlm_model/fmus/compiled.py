@@ -5,8 +5,9 @@ state, the refusals of the Python FMUs with their messages), one model file
 ``csrc/<model>_fmu.c`` that calls the C twins of the core (pmlm_model/core/c) where the
 Python slave calls the core, and a ``config.h`` generated here from the model's interface
 table (value references, names, types, start values, min/max; as the Reference-FMUs'
-config.h). It is compiled with the machine's ``cc`` (or ``$CC``) and the twins' flags
-(no FMA contraction, no fast math) into ``binaries/linux64/<model>.so``; the FMU carries
+config.h). It is compiled (``compiler()``: $CC, else zig cc for glibc 2.17 from the ziglang
+package, else cc) with the twins' flags (no FMA contraction, no fast math) into
+``binaries/linux64/<model>.so``; the FMU carries
 every C file under ``sources/`` (listed in ``<SourceFiles>``) so an importer can compile
 it for another platform. The modelDescription.xml is the Python FMU's (same variables,
 units, structure) with needsExecutionTool="false" and its own GUID.
@@ -16,9 +17,11 @@ units, structure) with needsExecutionTool="false" and its own GUID.
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
@@ -114,19 +117,31 @@ def native_stamp() -> str:
     return h.hexdigest()
 
 
-def compiler() -> str | None:
-    """The C compiler used: $CC, else cc, else gcc (None if there is none)."""
-    for cc in (os.environ.get("CC"), "cc", "gcc"):
-        if cc and shutil.which(cc):
-            return cc
+#: zig's target for linux64: glibc 2.17, so the binary loads on any glibc >= 2.17.
+ZIG_TARGET = "x86_64-linux-gnu.2.17"
+
+
+def compiler() -> list[str] | None:
+    """The C compiler command used: $CC if set; else ``zig cc -target ZIG_TARGET`` from the
+    ziglang package if it is installed; else cc, else gcc (None if there is none)."""
+    cc = os.environ.get("CC")
+    if cc:
+        return [cc] if shutil.which(cc) else None
+    if importlib.util.find_spec("ziglang") is not None:
+        return [sys.executable, "-m", "ziglang", "cc", "-target", ZIG_TARGET]
+    for cc in ("cc", "gcc"):
+        if shutil.which(cc):
+            return [cc]
     return None
 
 
-def _compile(src: Path, out: Path, cc: str) -> None:
-    sources = sorted(str(p) for p in src.glob("*.c"))
-    cmd = [cc, *twins.CFLAGS, "-fPIC", "-shared", "-fvisibility=hidden", "-I", str(src),
-           *sources, "-o", str(out), "-lm"]
-    run = subprocess.run(cmd, capture_output=True, text=True)
+def _compile(src: Path, out: Path, cc: list[str]) -> None:
+    # in src/, by relative names: no build path in the binary (a rebuild gives its bytes)
+    sources = sorted(p.name for p in src.glob("*.c"))
+    cmd = [*cc, *twins.CFLAGS, "-g0", "-s", "-Wl,--build-id=none", "-fPIC", "-shared",
+           "-fvisibility=hidden", "-I", ".",
+           *sources, "-o", str(out.resolve()), "-lm"]
+    run = subprocess.run(cmd, capture_output=True, text=True, cwd=src)
     if run.returncode != 0:
         raise builder.BuildError(f"compiling {out.name} failed ({' '.join(cmd)}):\n"
                                  f"{run.stderr.strip()}")
@@ -190,7 +205,7 @@ def build_native_fmus(names: list[str] | None = None, dest: str | Path | None = 
     return [_build_one(n, digest, dest, cc) for n in names]
 
 
-def _build_one(model: str, digest: str, dest: Path, cc: str) -> Path:
+def _build_one(model: str, digest: str, dest: Path, cc: list[str]) -> Path:
     from fmpy.validation import validate_fmu
 
     guid = builder._guid(digest, model)  # = native_guid(model)
