@@ -320,9 +320,18 @@ def test_plant_bit_for_bit(fmus, tmp_path, integrator):
 REPO = Path(__file__).resolve().parent.parent
 
 
-def _run(*args):
+def _run(*args, env=None):
     return subprocess.run([sys.executable, "-m", "pmlm_model.cli", *map(str, args)],
-                          capture_output=True, text=True, cwd=REPO, timeout=300)
+                          capture_output=True, text=True, cwd=REPO, timeout=300,
+                          env=None if env is None else {**os.environ, **env})
+
+
+def test_cli_build_native_without_a_compiler(tmp_path):
+    run = _run("build", "--native", "--dest", tmp_path, env={"CC": "/nonexistent/cc"})
+    assert run.returncode == 1
+    assert "no C compiler found: CC='/nonexistent/cc' is not a command" in run.stderr
+    assert "Traceback" not in run.stderr
+    assert not list(tmp_path.iterdir())
 
 
 def test_cli_build_native(tmp_path):
@@ -333,6 +342,8 @@ def test_cli_build_native(tmp_path):
     run = _run("build", "--native", "--fmi", "3", "--dest", tmp_path)
     assert run.returncode == 2
     assert "--fmi 3" in run.stderr and "Traceback" not in run.stderr
+    run = _run("build", "--native", "Plant", "--dest", tmp_path)
+    assert run.returncode == 2 and "NAMES" in run.stderr and "Traceback" not in run.stderr
     (tmp_path / "Disturbance.fmu").write_text("not mine")
     run = _run("build", "--native", "Disturbance", "--dest", tmp_path)
     assert run.returncode == 2 and "Traceback" not in run.stderr, run.stderr

@@ -192,7 +192,11 @@ def build_native_fmus(names: list[str] | None = None, dest: str | Path | None = 
                                      f"{', '.join(NATIVE_MODELS)}")
     cc = compiler()
     if cc is None:
-        raise CompilerMissing("no C compiler found (set CC, or install cc or gcc)")
+        cc_env = os.environ.get("CC")
+        raise CompilerMissing(f"no C compiler found: CC={cc_env!r} is not a command (unset "
+                              "it, or name a compiler)" if cc_env else
+                              "no C compiler found (set CC, or install zig (pip install "
+                              "ziglang), cc or gcc)")
     if dest is not None:
         for n in names:
             builder._refuse_foreign(Path(dest) / f"{n}.fmu")
