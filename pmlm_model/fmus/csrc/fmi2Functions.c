@@ -461,12 +461,29 @@ static void set_one(Instance *c, int type, fmi2ValueReference vr, pmlm_value val
     const pmlm_var *v;
     char r[MSG / 2], now[MSG / 2];
     const char *kind;
+    double x;
     if (vr >= N_VARIABLES || VARIABLES[vr].type != type) {
         unknown(c, "Set", vr, type);
         return;
     }
     v = &VARIABLES[vr];
-    value_repr(type, &value, r, sizeof r);
+    x = type == T_REAL ? value.r : value.i;
+    if (v->causality != C_OUTPUT &&
+        !(v->causality == C_PARAMETER && (c->mode == M_STEP || c->mode == M_TERMINATED)) &&
+        !(type == T_REAL && !isfinite(value.r)) &&
+        !((type == T_REAL || type == T_INTEGER) &&
+          ((v->has_min && x < v->min) || (v->has_max && x > v->max)))) {
+        drop_bad(c, vr);  /* accepted: no message to write (the per-step path) */
+        if (type == T_STRING)
+            set_str(&c->val[vr].s, dup(value.s));
+        else
+            c->val[vr] = value;
+        c->have_vals = 0;
+        if (v->causality == C_PARAMETER)
+            invalidate(c);
+        return;
+    }
+    value_repr(type, &value, r, sizeof r);  /* refused: why, in Python's words */
     if (v->causality == C_OUTPUT) {
         REFUSE(c, "output %s cannot be set (value %s refused)", v->name, r);
         return;
@@ -483,7 +500,6 @@ static void set_one(Instance *c, int type, fmi2ValueReference vr, pmlm_value val
         return;
     }
     if (type == T_REAL || type == T_INTEGER) {
-        double x = type == T_REAL ? value.r : value.i;
         char b[32];
         if (v->has_min && x < v->min) {
             if (type == T_REAL)
@@ -504,14 +520,6 @@ static void set_one(Instance *c, int type, fmi2ValueReference vr, pmlm_value val
             return;
         }
     }
-    drop_bad(c, vr);
-    if (type == T_STRING)
-        set_str(&c->val[vr].s, dup(value.s));
-    else
-        c->val[vr] = value;
-    c->have_vals = 0;
-    if (v->causality == C_PARAMETER)
-        invalidate(c);
 }
 
 FMI2_EXPORT fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[],
