@@ -238,8 +238,19 @@ def test_refusals_same_messages(fmus, tmp_path):
         d.call("getReal", [d.vr["F_ext"]])
         d.call("terminate")
         d.call("doStep", 0.0, 1e-3)
+        d.call("reset")  # the start values again, nothing refused
+        d.call("getString", [d.vr["start_times"]])
+        d.call("getReal", [d.vr["width"]])
+        d.call("setReal", [d.vr["amplitude"]], [4.0])
+        d.call("setupExperiment", None, 7.0)
+        d.call("enterInitializationMode")
+        d.call("exitInitializationMode")
+        d.call("doStep", 7.0, 0.05)
+        d.call("getReal", [d.vr["F_ext"]])
     _same(a, b)
     assert len(a.log) >= 12
+    # after reset: amplitude 4 N, half way through the raised-cosine pulse from 7 s
+    assert float.fromhex(a.calls[-1][2][0]) == pytest.approx(2.0, rel=1e-9)
 
 
 def test_fmu_state_roll_back_and_serialize(fmus, tmp_path):
