@@ -28,6 +28,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
             writable_dir(args.dest, "--dest")
     except ScenarioError as exc:
         return bad_input(exc)
+    if args.native:
+        return _build_native(args)
     try:
         paths = build_fmus(args.names or None, dest=args.dest,
                            needs_execution_tool=not args.no_execution_tool, fmi=fmi,
@@ -35,6 +37,30 @@ def _cmd_build(args: argparse.Namespace) -> int:
     except ForeignFmuError as exc:  # bad input: a user's file in the way, nothing built
         return bad_input(exc)
     except BuildError as exc:
+        error(exc)
+        return EXIT_FAIL
+    for p in paths:
+        print(p)
+    return EXIT_OK
+
+
+def _build_native(args: argparse.Namespace) -> int:
+    """The compiled FMI 2.0 co-simulation FMUs (no Python inside; pmlm_model.fmus.compiled)."""
+    from ..fmus.builder import BuildError, ForeignFmuError
+    from ..fmus.compiled import build_native_fmus
+
+    for flag, given in ((f"--fmi {args.fmi}", args.fmi != "2"),
+                        (f"--interface {args.interface}", args.interface != "cs"),
+                        ("--no-execution-tool", args.no_execution_tool)):
+        if given:
+            return bad_input(OptionError(flag, "--native alone (the compiled FMUs are FMI 2.0 "
+                                         'co-simulation with needsExecutionTool="false")',
+                                         flag))
+    try:
+        paths = build_native_fmus(args.names or None, dest=args.dest)
+    except ForeignFmuError as exc:
+        return bad_input(exc)
+    except BuildError as exc:  # also no C compiler
         error(exc)
         return EXIT_FAIL
     for p in paths:
@@ -60,4 +86,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="cs: co-simulation (default; the FMU integrates itself), me: Model "
                         "Exchange (the importing tool's solver integrates the plant; "
                         "OpenModelica, Dymola, Simulink)")
+    p.add_argument("--native", action="store_true",
+                   help="compiled FMI 2.0 co-simulation FMUs that need no Python (built with "
+                        "$CC, zig or cc; sources/ inside); default folder: the cache's "
+                        "native/; run them with pmlm run --fmu-dir DEST")
     p.set_defaults(func=_cmd_build)

@@ -67,6 +67,7 @@ __all__ = [
     "default_dest",
     "docs_markdown",
     "ensure_fmus",
+    "is_compiled",
     "source_stamp",
     "update_docs",
     "variable_table_markdown",
@@ -155,6 +156,20 @@ def generated_by(path: Path, tag: str = GENERATION_TOOL_TAG) -> bool:
         return False
     m = _TOOL_RE.search(head)
     return bool(m) and tag.encode() in m.group(1)
+
+
+#: The member only a compiled FMU (pmlm_model.fmus.compiled) carries.
+_COMPILED_MARK = "sources/fmi2Functions.c"
+
+
+def is_compiled(path: Path) -> bool:
+    """``path`` is a compiled FMU of this builder (``pmlm build --native``: it carries
+    sources/fmi2Functions.c and no Python)."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            return _COMPILED_MARK in zf.namelist() and generated_by(path)
+    except (OSError, zipfile.BadZipFile):
+        return False
 
 
 def _refuse_foreign(path: Path) -> None:
@@ -888,6 +903,8 @@ def ensure_fmus(dest: str | Path | None = None, fmi: str = "2.0",
     a folder given by the user, a file that is not an FMU this builder wrote (another
     tool's FMU, a corrupt file, a symlink to an out-of-date FMU) or one of another FMI
     version or interface is never replaced: ForeignFmuError, before anything is built.
+    A compiled FMI 2.0 co-simulation FMU there (``pmlm build --native``,
+    pmlm_model.fmus.compiled) is used as it is (``pmlm build --native --dest`` rebuilds it).
     """
     from .cache import cache_dir
 
@@ -903,6 +920,8 @@ def ensure_fmus(dest: str | Path | None = None, fmi: str = "2.0",
         out[n] = path
         why = _problem(path, fmu_guid(digest, n, fmi, interface), fmi)
         if why is not None and user_folder:
+            if (fmi, interface) == ("2.0", "cs") and is_compiled(path):
+                continue  # a compiled FMU (pmlm build --native): used as it is
             _refuse_foreign(path)
             _refuse_other_variant(path, fmi, interface)
         if why is not None:
