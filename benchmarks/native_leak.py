@@ -59,6 +59,18 @@ def adapter_classes() -> int:
                and hasattr(o, "drain"))
 
 
+def growth(one, n: int) -> float:
+    """Call ``one`` WARMUP + n times; the RSS growth per call over the n (KiB)."""
+    for _ in range(WARMUP):
+        one()
+    gc.collect()
+    before = rss_kib()
+    for _ in range(n):
+        one()
+    gc.collect()
+    return (rss_kib() - before) / n
+
+
 def build(fmi: str, dest: Path) -> dict[str, Path]:
     from pmlm_model.fmus.builder import FMU_NAMES, build_fmus
 
@@ -90,14 +102,7 @@ def cycles(where: Path, fmi: str, n: int) -> tuple[float, int]:
         s.terminate()
         s.freeInstance()
 
-    for _ in range(WARMUP):
-        one()
-    gc.collect()
-    before = rss_kib()
-    for _ in range(n):
-        one()
-    gc.collect()
-    return (rss_kib() - before) / n, adapter_classes()
+    return growth(one, n), adapter_classes()
 
 
 def runs(n: int, out: Path) -> float:
@@ -110,14 +115,7 @@ def runs(n: int, out: Path) -> float:
         if pmlm(argv) != 0:
             raise SystemExit(f"pmlm {' '.join(argv)} failed")
 
-    for _ in range(WARMUP):
-        one()
-    gc.collect()
-    before = rss_kib()
-    for _ in range(n):
-        one()
-    gc.collect()
-    return (rss_kib() - before) / n
+    return growth(one, n)
 
 
 def main(argv: list[str] | None = None) -> int:
