@@ -16,7 +16,6 @@ to replay it, the parameter the margin depends on most) and two plots.
 from __future__ import annotations
 
 import math
-import re
 import time
 from pathlib import Path
 from typing import Any
@@ -24,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..cosim.errors import OptionError
-from ..cosim.output.output_folder import OutputFolder
+from ..cosim.output.output_folder import OutputFolder, file_name
 from ..cosim.scenario.scenario_file import Scenario
 from .campaign_files import _json, _pyplot, most_influential, write_table
 from .runs import CAMPAIGN_FILES, output_folder, run_drawn, write_json
@@ -34,11 +33,6 @@ from .stats import common_edges, histogram
 #: The result columns versus.csv shows for each controller.
 SIDE_KEYS = ("passed", "completed", "margin", "y_max", "y_min", "maxe", "rmse", "ultimate_error",
              "h_stable_min", "steps", "error")
-
-
-def _dir_name(name: str) -> str:
-    """A scenario name as one path component (as the command line names its folders)."""
-    return re.sub(r"[^A-Za-z0-9._+-]+", "_", name).strip("._") or "scenario"
 
 
 def twin_scenario(primary: Scenario, name: str) -> Scenario:
@@ -66,12 +60,12 @@ def run_versus(a: Scenario, b: Scenario, spec: CampaignSpec, samples: int, seed:
     """Run A and B on the same ``samples`` draws; (versus.json's content, and for each
     scenario (scenario, campaign.json's content, its rows)). ``out`` is a pmlm output
     folder written in place (``OutputFolder.live``, as run_campaign)."""
-    if _dir_name(a.name) == _dir_name(b.name):  # one folder for both: B would overwrite A
+    if file_name(a.name) == file_name(b.name):  # one folder for both: B would overwrite A
         raise OptionError("--versus", "a scenario whose name differs from "
                             f"{a.name!r} (each writes OUT/<name>/; nothing ran)", b.name)
     folder, own = output_folder(out)
     try:
-        files = [*VERSUS_FILES, *(f"{_dir_name(sc.name)}/{f}" for sc in (a, b)
+        files = [*VERSUS_FILES, *(f"{file_name(sc.name)}/{f}" for sc in (a, b)
                                   for f in CAMPAIGN_FILES)]
         target = folder.live(files)
         return _run_versus(a, b, spec, samples, seed, fmus, target, workers, scheduler,
@@ -89,7 +83,7 @@ def _run_versus(a: Scenario, b: Scenario, spec: CampaignSpec, samples: int, seed
     wall = time.perf_counter()
     sides = []
     for sc in (a, b):
-        summ, rows = run_drawn(sc, spec, drawn, seed, fmus, out / _dir_name(sc.name), workers,
+        summ, rows = run_drawn(sc, spec, drawn, seed, fmus, out / file_name(sc.name), workers,
                                scheduler, progress, plots)
         sides.append((sc, summ, rows))
         if summ["interrupted"]:  # stopped by a signal: each side's folder has its rows
