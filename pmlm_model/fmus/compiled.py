@@ -102,7 +102,8 @@ def model_file(model: str) -> str:
 
 
 def _glue_files(model: str) -> list[Path]:
-    return [CSRC / "fmi2Functions.c", CSRC / "model.h", CSRC / model_file(model)]
+    return [CSRC / "fmi2Functions.c", CSRC / "model.h", CSRC / "stateless.h",
+            CSRC / model_file(model)]
 
 
 def native_stamp() -> str:
