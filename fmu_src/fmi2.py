@@ -69,6 +69,7 @@ import json
 import math
 
 from model import (
+    FmiError,
     ShorterStep,
     SlaveFailure,
     fixed_parameter,
@@ -101,15 +102,6 @@ INSTANTIATED, INITIALIZATION, STEP, TERMINATED = "instantiated", "initialization
 #: Relative tolerance on currentCommunicationPoint against the FMU's time.
 TIME_TOLERANCE = 1e-9
 _INF = math.inf
-
-
-class FmiError(Exception):
-    """Raised from an FMI callback once its reason is logged: the call returns fmi2Error
-    (pythonfmu's own binary: fmi2Fatal). Its repr, which the wrapper logs after the
-    reason, is short: the reason itself is the message logged just before."""
-
-    def __repr__(self) -> str:
-        return f"{self.args[0]} (the reason is the error message logged before this one)"
 
 
 def _state_dict(state: tuple) -> dict:

@@ -39,7 +39,7 @@ from __future__ import annotations
 import json
 import math
 
-from model import SlaveFailure, fixed_parameter, state_values_problem
+from model import FmiError, SlaveFailure, fixed_parameter, state_values_problem
 from pythonfmu3.cosimulation import CoSimulation
 from pythonfmu3.enums import Fmi3Causality, Fmi3Status, Fmi3Variability
 from pythonfmu3.fmi3slave import Fmi3SlaveBase as _PythonFmu3Base
@@ -60,11 +60,6 @@ TIME_TOLERANCE = 1e-9
 _PLACEHOLDER = {REAL: 0.0, INTEGER: 0, BOOLEAN: False, STRING: ""}
 #: FMI 3.0 getter/setter family of each table type ("int64" serves Enumerations).
 _FAMILY = {REAL: "float64", INTEGER: "int32", BOOLEAN: "boolean", STRING: "string"}
-
-
-class FmiError(Exception):
-    """Raised from a callback once its reason is logged (fmi3Error; pythonfmu3's DLL:
-    fmi3Fatal)."""
 
 
 def family(var: Var) -> str:

@@ -29,6 +29,18 @@ from pmlm_model import core
 from pmlm_model.interfaces.var import BOOLEAN, INPUT, INTEGER, REAL, STRING, Var
 
 
+class FmiError(Exception):
+    """Raised from an FMI callback once its reason is logged: the call returns fmi2Error /
+    fmi3Error (pythonfmu's prebuilt binaries: Fatal). ``reason_logged`` tells the
+    project's native binary to log nothing more; pythonfmu's binaries log the repr after
+    the reason, so it is short."""
+
+    reason_logged = True
+
+    def __repr__(self) -> str:
+        return f"{self.args[0]} (the reason is the error message logged before this one)"
+
+
 class SlaveFailure(core.PMLMError):
     """A failure found by the FMU itself (a non-finite input, state or result)."""
 

@@ -28,9 +28,6 @@ pytestmark = [
     pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler"),
 ]
 
-#: The note the Python FMUs' binary logs after each FmiError (not a reason of its own).
-_WRAPPER_NOTE = "the reason is the error message logged before this one"
-
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory) -> dict[str, tuple[Path, Path]]:
@@ -58,9 +55,7 @@ class Driver:
                              instanceName="twin")
 
         def logger(env, name, status, category, message):
-            text = message.decode()
-            if _WRAPPER_NOTE not in text:
-                self.log.append((status, text))
+            self.log.append((status, message.decode()))
 
         from fmpy.fmi2 import (
             calloc,

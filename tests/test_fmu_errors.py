@@ -47,6 +47,20 @@ def test_non_finite_input(fmus, fmu, var, bad):
         s.close()
 
 
+def test_a_failed_call_logs_one_line(fmus):
+    """The reason is the only line: the binary adds no echo of the FmiError after it."""
+    s = Slave(fmus["PMLMPlant"]).init()
+    try:
+        before = len(s.messages)
+        s.set("v", math.nan)  # refused: one line
+        assert len(s.messages) == before + 1
+        assert s.status_step(1e-3) == FMI_ERROR  # the refusal again: one more line
+        assert len(s.messages) == before + 2 and not s.echoes()
+        assert s.messages[-1][0] == FMI_ERROR and "input v = nan" in s.messages[-1][2]
+    finally:
+        s.close()
+
+
 @pytest.mark.parametrize("fmu,params,text", [
     ("PMLMPlant", {"m": -1.0}, "parameter m = -1.0 is invalid"),
     ("PMLMPlant", {"h_int": 0.0}, "parameter h_int = 0.0 is invalid"),

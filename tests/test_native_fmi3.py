@@ -90,10 +90,8 @@ def test_me_exception_is_error_with_its_text_and_the_instance_recovers(fmi3):
     with pytest.raises(FMICallException) as exc:
         _derivatives(fmu)
     assert exc.value.status == 3  # fmi3Error
-    errors = [m for s, _, m in msgs if s == 3]
-    assert any("mass m(t) = " in m and "is not positive at t = 4.0 s" in m for m in errors)
-    assert any(m.startswith("Python exception in [get_continuous_state_derivatives] ")
-               and "FmiError(" in m for m in errors), errors
+    (error,) = [m for s, _, m in msgs if s == 3]  # the reason, one line (no echo after it)
+    assert "mass m(t) = " in error and "is not positive at t = 4.0 s" in error
     fmu.setFMUState(state)  # FMI 3.0 recovery after fmi3Error
     fmu.setTime(0.5)
     expect = [0.0, core.acceleration(p, 0.5, 0.0, 0.0, 0.0, 0.0)]

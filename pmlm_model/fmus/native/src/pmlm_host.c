@@ -565,11 +565,20 @@ PyObject *host_int_list(const int v[], size_t n) {
 }
 
 /* The pending Python exception as text: "Python exception in WHAT: repr(value)".
- * Clears it. GIL held. */
-static void exception_text(const char *what, Buf *out) {
+ * Clears it. Returns 1 if the exception says its reason is logged already (a true
+ * attribute reason_logged, fmu_src/model.py FmiError): then nothing more is to be
+ * logged. GIL held. */
+static int exception_text(const char *what, Buf *out) {
     PyObject *type = NULL, *value = NULL, *tb = NULL;
+    int logged = 0;
     P.PyErr_Fetch(&type, &value, &tb);
     if (type) P.PyErr_NormalizeException(&type, &value, &tb); /* a C API error: its class */
+    if (value) {
+        PyObject *flag = P.PyObject_GetAttrString(value, "reason_logged");
+        logged = flag && P.PyObject_IsTrue(flag) > 0;
+        if (flag) P.Py_DecRef(flag);
+        P.PyErr_Clear();
+    }
     buf_addf(out, "Python exception in %s: ", what);
     PyObject *shown = value ? value : type;
     if (shown) {
@@ -586,6 +595,7 @@ static void exception_text(const char *what, Buf *out) {
     if (type) P.Py_DecRef(type);
     if (value) P.Py_DecRef(value);
     if (tb) P.Py_DecRef(tb);
+    return logged;
 }
 
 /* ---- the adapter ------------------------------------------------------------------ */
@@ -770,12 +780,13 @@ static void forward_logs(Host *h) {
 }
 
 /* Log the pending Python exception of WHAT as Error ("Python exception in WHAT: repr"),
- * after the slave's own queued messages. Clears it. GIL held. */
+ * after the slave's own queued messages, unless its reason is among them (one line per
+ * failed call). Clears it. GIL held. */
 static void log_exception(Host *h, const char *what) {
     Buf msg = {0};
-    exception_text(what, &msg);
+    int logged = exception_text(what, &msg);
     forward_logs(h);
-    host_log_error(h, H_ERROR, msg.s ? msg.s : "Python exception");
+    if (!logged) host_log_error(h, H_ERROR, msg.s ? msg.s : "Python exception");
     free(msg.s);
 }
 
