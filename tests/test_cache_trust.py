@@ -195,6 +195,45 @@ def test_a_tmpdir_others_can_write_is_not_unpacked_into(fmus, tmp_path) -> None:
             assert pmlm_run(cache, tmp_path / "first").returncode == 0  # built
 
 
+@pytest.mark.skipif(not hasattr(os, "getuid"), reason="POSIX owners and modes")
+def test_no_command_makes_its_work_folder_in_a_tmpdir_others_can_write(tmp_path) -> None:
+    """Every temporary folder FMU code runs from, or a build writes to, is checked: the
+    interop runs, the cross-check and the FMUs' binary build refuse such a TMPDIR (exit 2,
+    one line naming it) and leave it empty."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    tmp.chmod(0o777)
+    cache = tmp_path / "cache"
+    assert pmlm_run(cache, tmp_path / "first").returncode == 0  # the FMUs built beforehand
+    env = {**os.environ, "PMLM_CACHE_DIR": str(cache), "TMPDIR": str(tmp)}
+    pmlm = [sys.executable, "-m", "pmlm_model.cli"]
+    for cmd in ([*pmlm, "interop", "quickstart", "--stop", "0.05", "--quiet"],
+                [*pmlm, "crosscheck", str(tmp_path / "cross"), "--quiet"],
+                [sys.executable, "-m", "pmlm_model.fmus.native.build_wrapper", "--check"]):
+        r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
+        err = r.stderr.splitlines()
+        assert r.returncode == 2, (cmd, r.stdout, r.stderr)
+        assert len(err) == 1 and f"{tmp} is writable by group and others" in err[0], (cmd, err)
+        assert "TMPDIR" in err[0] and list(tmp.iterdir()) == [], cmd
+    assert not (tmp_path / "cross").exists() or not any((tmp_path / "cross").rglob("*.csv"))
+
+
+def test_every_temporary_folder_names_its_place() -> None:
+    """No temporary file or folder of the package is made where tempfile would put it by
+    default: each call names its folder (private_tmpdir(), or the output's own folder)."""
+    import ast
+
+    made = {"TemporaryDirectory", "mkdtemp", "mkstemp", "NamedTemporaryFile", "TemporaryFile"}
+    unplaced = []
+    for path in sorted((ROOT / "pmlm_model").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                    and node.func.attr in made
+                    and not any(k.arg == "dir" for k in node.keywords)):
+                unplaced.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert unplaced == []
+
+
 def test_a_replaced_unpacked_folder_is_not_reused(fmus, tmp_path) -> None:
     """The process's folder of unpacked FMUs, renamed away and a look-alike put in its
     place (as another user could in a TMPDIR writable by others): unpacked anew."""

@@ -47,6 +47,7 @@ from ..cosim.engine.interrupt import REQUESTED
 from ..cosim.errors import OptionError, ScenarioError
 from ..cosim.scenario.fmu_types import CONTROLLER
 from ..cosim.scenario.scenario_file import Scenario
+from ..fmus.cache import private_tmpdir
 
 #: Seconds between looks at the stop request while waiting for Dask tasks.
 POLL_S = 0.2
@@ -78,7 +79,7 @@ _LOCAL_DIR: list[Path] = []
 def _local_dir() -> Path:
     """This process's own temporary folder for FMU copies (removed at exit)."""
     if not _LOCAL_DIR:
-        d = Path(tempfile.mkdtemp(prefix="pmlm-worker-fmus-"))
+        d = Path(tempfile.mkdtemp(prefix="pmlm-worker-fmus-", dir=private_tmpdir()))
         atexit.register(shutil.rmtree, d, ignore_errors=True)
         _LOCAL_DIR.append(d)
     return _LOCAL_DIR[0]

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..cosim.output.output_folder import file_name
 from ..cosim.scenario.scenario_file import Scenario
+from ..fmus.cache import private_tmpdir
 from .ssp import ImporterError, cannot_run, export_ssp, unreadable
 
 #: What fmpy 0.3's ``simulate_ssp`` does not do, and what the adapter here does instead.
@@ -203,7 +204,7 @@ def run_ecos(sc: Scenario, ssp: Path) -> Series:
     y = []
     # ecos reads an unpacked folder as it is; an .ssp it unpacks into the system's
     # temporary folder and leaves there (ecospy 0.7.2)
-    with tempfile.TemporaryDirectory(prefix="pmlm-ecos-") as folder:
+    with tempfile.TemporaryDirectory(prefix="pmlm-ecos-", dir=private_tmpdir()) as folder:
         with zipfile.ZipFile(ssp) as zf:
             zf.extractall(folder)
         wall = time.perf_counter()
@@ -277,7 +278,7 @@ def interop(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
 
         fmu_paths = ensure_fmus()
     _check_fixed(sc)
-    with tempfile.TemporaryDirectory(prefix="pmlm-interop-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="pmlm-interop-", dir=private_tmpdir()) as tmp:
         folder = Path(work or tmp)
         if work is not None:
             export_ssp(sc, fmu_paths, folder / f"{file_name(sc.name)}.ssp")

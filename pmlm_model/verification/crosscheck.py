@@ -573,6 +573,7 @@ def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
 
     from ..cosim.output.output_folder import OutputFolder, file_name
     from ..fmus.builder import ensure_fmus
+    from ..fmus.cache import private_tmpdir
     from ..interop.container import build_container
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(
@@ -592,7 +593,8 @@ def export_crosscheck(dest: str | Path, fmus: dict[str, Path] | None = None,
         folders = [stack.enter_context(OutputFolder(model_dir(dest, m, fmi_version=v,
                                                               fmi_type=k), "DEST", force))
                    for m, v, k in models]
-        work = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="pmlm-crosscheck-")))
+        work = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="pmlm-crosscheck-",
+                                                                 dir=private_tmpdir())))
         # the user's scenario first: a loop unstable at its step fails in seconds
         done = tick if tick is not None else (lambda label: None)
         container = container_case(build_container(sc, fmus, work / f"{name}.fmu"), sc)

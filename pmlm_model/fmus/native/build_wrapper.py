@@ -41,6 +41,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from ..cache import UntrustedFolderError, private_tmpdir
+
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "src" / "pmlm_fmi2.c"
 MANIFEST = HERE / "wrapper.json"
@@ -135,7 +137,7 @@ def compile_wrapper(out: Path, platform: str = "linux64", wrapper: str = "fmi2")
     source, targets = WRAPPERS[wrapper][:2]
     t = targets[platform]
     out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="pmlm_wrapper_gen_") as gen:
+    with tempfile.TemporaryDirectory(prefix="pmlm_wrapper_gen_", dir=private_tmpdir()) as gen:
         Path(gen, "pmlm_adapter.h").write_text(adapter_header(), encoding="utf-8")
         cmd = [*zig(), "cc", "-target", t["target"], *CFLAGS, *t["flags"], "-I", gen,
                "-o", str(out), str(source), str(HOST[0])]
@@ -276,6 +278,8 @@ def main(argv: list[str] | None = None) -> int:
     rc = 0
     for w, platform in jobs:
         rc = max(rc, _main_one(w, platform, args.check, args.out))
+        if rc == 2:  # refused to build here: so is the next one
+            break
     return rc
 
 
@@ -284,7 +288,8 @@ def _main_one(wrapper: str, platform: str, check: bool, out: Path | None) -> int
     shipped = HERE / "binaries" / rel
     try:
         if check:
-            with tempfile.TemporaryDirectory(prefix="pmlm_wrapper_check_") as tmp:
+            with tempfile.TemporaryDirectory(prefix="pmlm_wrapper_check_",
+                                             dir=private_tmpdir()) as tmp:
                 entry = build(platform, Path(tmp) / Path(rel).name, wrapper)
             recorded = _recorded(wrapper, rel)
             have = _sha256(shipped) if shipped.is_file() else None
@@ -302,6 +307,9 @@ def _main_one(wrapper: str, platform: str, check: bool, out: Path | None) -> int
     except WrapperBuildError as exc:
         print(f"build_wrapper: {exc}", file=sys.stderr)
         return 1
+    except UntrustedFolderError as exc:  # a TMPDIR others could write: nothing built there
+        print(f"build_wrapper: {exc}", file=sys.stderr)
+        return 2
     if out is None:
         _record(wrapper, rel, entry)
     print(f"wrote {dest} ({entry['sha256']}); needs {entry['needed']}")
