@@ -64,10 +64,15 @@ def test_fmu_ignores_a_different_pmlm_model_in_the_host(fmus, tmp_path):
     assert len(got["mods"]) == 1  # both FMUs share one private, stamped core
 
 
-def test_libcosim_runs_the_plant_like_fmpy(fmus):
+@pytest.mark.parametrize("kind", ["python", "native"])
+def test_libcosim_runs_the_plant_like_fmpy(request, fmus, kind):
+    """libcosim on the plant FMU (the Python one, or its compiled twin) against fmpy on the
+    Python one: within 1e-12 (the compiled twin: bit for bit)."""
     pytest.importorskip("libcosimpy")
     n, dt = 50, 1e-3
-    got = _run(LIBCOSIM_PLANT, fmus["PMLMPlant"], n, dt, 0.01)
+    fmu = fmus["PMLMPlant"] if kind == "python" else request.getfixturevalue(
+        "native_fmus")["PMLMPlant"]
+    got = _run(LIBCOSIM_PLANT, fmu, n, dt, 0.01)
     script = '''
         import json, sys
         sys.path.insert(0, "tests")
@@ -85,6 +90,8 @@ def test_libcosim_runs_the_plant_like_fmpy(fmus):
     assert got["y"] != 0.01  # it moved
     for k in ref:
         assert abs(got[k] - ref[k]) <= 1e-12, (k, got[k], ref[k])
+    if kind == "native":
+        assert got == ref
 
 
 # -- fmusim (modelica/Reference-FMUs), a C importer that is not ours ---------------------
@@ -117,10 +124,11 @@ def me_fmus(tmp_path_factory) -> dict[str, Path]:
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="the linux64 binary only")
-@pytest.mark.parametrize("interface", ["cs", "me"])
+@pytest.mark.parametrize("fixture,interface", [("fmus", "cs"), ("me_fmus", "me"),
+                                               ("native_fmus", "cs")])
 @pytest.mark.parametrize("name", list(FMUSIM_START))
 def test_fmusim_runs_each_fmu_with_no_environment_like_fmpy(request, tmp_path, name,
-                                                            interface):
+                                                            fixture, interface):
     """fmusim (``--interface-type cs`` / ``me``), started with an empty environment (no
     LD_PRELOAD, no PATH, no Python variable), from a folder with a space and a non-ASCII
     character: every output equals fmpy's (co-simulation and the algebraic Model Exchange
@@ -130,7 +138,7 @@ def test_fmusim_runs_each_fmu_with_no_environment_like_fmpy(request, tmp_path, n
     from fmpy import simulate_fmu
 
     exe = fmusim()
-    fmus = request.getfixturevalue("fmus" if interface == "cs" else "me_fmus")
+    fmus = request.getfixturevalue(fixture)
     odd = tmp_path / "x y" / "jürgen"
     odd.mkdir(parents=True)
     fmu = odd / f"{name}.fmu"
