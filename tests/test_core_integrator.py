@@ -19,6 +19,7 @@ from pmlm_model.core import (
     PlantState,
     acceleration,
     acceleration_partials,
+    check_mass,
     integrate,
     integrate_adaptive,
     plant_step,
@@ -273,3 +274,27 @@ def test_plant_step_refuses_a_step_whose_mass_turns_non_positive_inside_it():
     assert p.m + 5.0 * math.sin(3.0) > 0.0 and p.m + 5.0 * math.sin(6.0) > 0.0
     with pytest.raises(MassError):
         plant_step(p, PlantState(0.3, 0.0, 0.0), 0.0, 0.0, 0.3, 1e-3)
+
+
+@pytest.mark.parametrize("ulps", [0.3, 0.5, 1.0, 3.0])
+def test_a_step_of_a_few_ulp_of_t(ulps):
+    """dt of a few ulp of t, or so small that t + dt rounds to t: one sub-step of dt (no
+    division by a zero sub-step), y moves by about y_dot dt, both integrators agree."""
+    p = PlantParams(dm_amp=0.0)
+    t = 1000.0
+    dt = ulps * math.ulp(t)
+    state = PlantState(t, 0.01, 0.1)
+    s, _ = integrate_adaptive(p, state, 1.0, 0.0, dt, 1e-4)
+    assert s.y == pytest.approx(0.01 + 0.1 * dt, rel=0, abs=1e-18)
+    for integ in (RODAS3, RK4):
+        (s2, _) = plant_step(p, state, 1.0, 0.0, dt, 1e-4, integrator=integ)
+        assert s2.y == pytest.approx(s.y, rel=0, abs=1e-18)
+
+
+@pytest.mark.parametrize("t0,t1", [(math.nan, 1.0), (math.inf, math.inf), (-math.inf, 0.0)])
+def test_check_mass_at_a_non_finite_time_is_a_mass_error(t0, t1):
+    """m(t) at an infinite or NaN start is NaN: a MassError (as the C twin), not a
+    ValueError of math.ceil or math.sin."""
+    with pytest.raises(MassError):
+        check_mass(PlantParams(dm_amp=0.1, dm_freq=1.0), t0, t1)
+    check_mass(PlantParams(dm_amp=0.1, dm_freq=1.0), 0.0, math.inf)  # its troughs: 1.3 kg

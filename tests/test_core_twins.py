@@ -209,8 +209,11 @@ def test_plant_forces_and_mass(lib) -> None:
     check(lib, "ripple_force", lambda p, a: (plant.ripple_force(p, a),), objs, P, yy[:, None], 1)
     check(lib, "mass", lambda p, a: (plant.mass(p, a),), objs, P, t[:, None], 1, min_errors=100)
     t1 = t + np.where(r.random(N) < 0.5, r.uniform(0, 1e-3, N), r.uniform(0, 1e3, N))
+    odd = r.random(N) < 0.01  # a non-finite end: a MassError naming it, as in C
+    t0 = np.where(odd, r.choice([math.nan, math.inf, -math.inf], N), t)
+    t1 = np.where(odd & (r.random(N) < 0.5), r.choice([math.nan, math.inf], N), t1)
     check(lib, "check_mass", lambda p, a, b: plant.check_mass(p, a, b), objs, P,
-          np.c_[t, t1], 1, min_errors=100)
+          np.c_[t0, t1], 1, min_errors=100)
     check(lib, "stable_substep", lambda p, a: (plant.stable_substep(p, a),), objs, P,
           t[:, None], 1, min_errors=10)
 
@@ -249,13 +252,14 @@ def test_ramp(lib) -> None:
 
 def steps(r: np.random.Generator, t: np.ndarray) -> np.ndarray:
     """Communication steps: mostly 0.1 ms, some 1 ms, tiny (down to 1e-12 max(1, t) s, 10^4
-    ulp of t: the core's integrator divides by zero when t + dt is a few ulp of t), zero
-    or negative."""
+    ulp of t), a few ulp of t or below half of one (t + dt rounds to t), zero or negative."""
     n = len(t)
     dt = r.choice([1e-4, 1e-5, 1e-3], n, p=[.8, .18, .02]) * r.uniform(0.5, 1.5, n)
     pick = r.random(n)
     dt = np.where(pick < 0.03, 10.0 ** r.uniform(-12, -9, n) * np.maximum(1.0, t), dt)
     dt = np.where((pick >= 0.03) & (pick < 0.05), r.choice([0.0, -1e-4], n), dt)
+    ulps = r.choice([0.3, 0.5, 1.0, 2.0, 3.0, 40.0], n) * np.spacing(np.abs(t))
+    dt = np.where((pick >= 0.05) & (pick < 0.07) & (ulps > 0.0), ulps, dt)
     return dt
 
 

@@ -233,9 +233,13 @@ def _adaptive(
     jac += 1
     while True:
         remaining = t_end - t
-        # Land on t_end when it is within reach (1 % slack, never past h_max).
-        last = h >= remaining * (1.0 - 1e-6) or (1.01 * h >= remaining and remaining <= h_max)
+        # Land on t_end when it is within reach (1 % slack, never past h_max, or t + h
+        # rounding onto it).
+        last = (h >= remaining * (1.0 - 1e-6) or (1.01 * h >= remaining and remaining <= h_max)
+                or t + h >= t_end)
         hh = remaining if last else h
+        if not hh > 0.0:  # t + dt rounds to t (dt below t's resolution): one sub-step of dt
+            hh = dt
         if inputs is not None:
             vh, fh = inputs.at(t + hh)
         out = _stages(p, t, y, yd, vh, fh, hh, d)

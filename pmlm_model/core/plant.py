@@ -53,8 +53,13 @@ class PlantState(NamedTuple):
 
 
 def _mass_at(p: PlantParams, t: float) -> float:
-    """m(t) = m + dm_amp*sin(dm_freq*t) (Sec. V-A), unchecked."""
-    return p.m + p.dm_amp * math.sin(p.dm_freq * t)
+    """m(t) = m + dm_amp*sin(dm_freq*t) (Sec. V-A), unchecked (NaN at an infinite t, as C's
+    sin gives)."""
+    try:
+        s = math.sin(p.dm_freq * t)
+    except ValueError:  # sin(+-inf)
+        s = math.nan
+    return p.m + p.dm_amp * s
 
 
 def mass(p: PlantParams, t: float) -> float:
@@ -82,7 +87,8 @@ def check_mass(p: PlantParams, t0: float, t1: float) -> None:
         t_low, m_low = t1, m_t
     if a != 0.0 and w > 0.0:
         trough = -_HALF_PI if a > 0.0 else _HALF_PI  # where a sin(w t) is lowest
-        k = math.ceil((w * t0 - trough) / _TWO_PI)
+        x = (w * t0 - trough) / _TWO_PI
+        k = math.ceil(x) if math.isfinite(x) else x  # C's ceil: NaN, +-inf kept
         t_tr = (trough + _TWO_PI * k) / w
         if t_tr <= t1:
             m_t = _mass_at(p, t_tr)

@@ -133,8 +133,11 @@ pmlm_status pmlm_adaptive(const pmlm_plant_params *p, pmlm_real t, pmlm_real y, 
     jac += 1;
     for (;;) {
         remaining = t_end - t;
-        last = h >= remaining * (1.0 - 1e-6) || (1.01 * h >= remaining && remaining <= h_max);
+        last = h >= remaining * (1.0 - 1e-6) || (1.01 * h >= remaining && remaining <= h_max) ||
+               t + h >= t_end;
         hh = last ? remaining : h;
+        if (!(hh > 0.0)) /* t + dt rounds to t (dt below t's resolution): one sub-step of dt */
+            hh = dt;
         if (has_inputs)
             pmlm_ramp_at(&inputs, t + hh, &vh, &fh);
         k = pmlm_stages(p, t, y, yd, vh, fh, hh, d, out, err, &st);
