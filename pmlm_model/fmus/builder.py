@@ -159,12 +159,12 @@ def generated_by(path: Path, tag: str = GENERATION_TOOL_TAG) -> bool:
 
 
 #: The member only a compiled FMU (pmlm_model.fmus.compiled) carries.
-_COMPILED_MARK = "sources/fmi2Functions.c"
+_COMPILED_MARK = "sources/cosimulation.c"
 
 
 def is_compiled(path: Path) -> bool:
     """``path`` is a compiled FMU of this builder (``pmlm build --native``: it carries
-    sources/fmi2Functions.c and no Python)."""
+    sources/cosimulation.c and no Python)."""
     try:
         with zipfile.ZipFile(path) as zf:
             return _COMPILED_MARK in zf.namelist() and generated_by(path)

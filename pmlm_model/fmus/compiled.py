@@ -1,7 +1,8 @@
 """Compiled FMI 2.0 co-simulation FMUs that need no Python (``pmlm build --native``).
 
-Each FMU is the shared glue ``csrc/fmi2Functions.c`` (instance, get/set, doStep, FMU
-state, the refusals of the Python FMUs with their messages), one model file
+Each FMU is the standard-free core ``csrc/cosimulation.c`` (instance, get/set, doStep, FMU
+state, the refusals of the Python FMUs with their messages), the standard's entry points
+``csrc/fmi2Functions.c`` over it, one model file
 ``csrc/<model>_fmu.c`` that calls the C twins of the core (pmlm_model/core/c) where the
 Python slave calls the core, and a ``config.h`` generated here from the model's interface
 table (value references, names, types, start values, min/max; as the Reference-FMUs'
@@ -60,8 +61,9 @@ def _row(v: Var) -> str:
     start_int = int(v.start) if v.type in (INTEGER, BOOLEAN) and v.start is not None else 0
     start_str = _c_string(str(v.start)) if v.type == STRING else "NULL"
     return (f"    {{{_c_string(v.name)}, {_C_TYPE[v.type]}, {_C_CAUSALITY[v.causality]}, "
-            f"{_c_double(start_real)}, {start_int}, {start_str}, {int(v.min is not None)}, "
-            f"{int(v.max is not None)}, {_c_double(v.min)}, {_c_double(v.max)}}},")
+            f"{int(v.enumeration is not None)}, {_c_double(start_real)}, {start_int}, "
+            f"{start_str}, {int(v.min is not None)}, {int(v.max is not None)}, "
+            f"{_c_double(v.min)}, {_c_double(v.max)}}},")
 
 
 def config_header(model: str, guid: str) -> str:
@@ -102,8 +104,8 @@ def model_file(model: str) -> str:
 
 
 def _glue_files(model: str) -> list[Path]:
-    return [CSRC / "fmi2Functions.c", CSRC / "model.h", CSRC / "stateless.h",
-            CSRC / model_file(model)]
+    return [CSRC / "cosimulation.c", CSRC / "cosimulation.h", CSRC / "fmi2Functions.c",
+            CSRC / "model.h", CSRC / "stateless.h", CSRC / model_file(model)]
 
 
 def native_stamp() -> str:
@@ -170,7 +172,7 @@ def native_guid(model: str) -> str:
     return builder._guid(native_stamp(), model)
 
 
-#: ``path`` is a compiled FMU of this builder (it carries sources/fmi2Functions.c).
+#: ``path`` is a compiled FMU of this builder (it carries sources/cosimulation.c).
 is_native = builder.is_compiled
 
 

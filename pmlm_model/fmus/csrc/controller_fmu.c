@@ -111,12 +111,8 @@ pmlm_status model_step(Instance *comp, double t, double h, pmlm_error *err, int 
     double h_stable;
     char a[32], b[32];
     (void)t;
-    h_stable = pmlm_output(comp, VR_h_stable - VR_v);
-    if (comp->out_error) {
-        *retry = comp->out_retry;
-        return pmlm_fail(err, PMLM_PARAMETER_ERROR, "the outputs cannot be computed: %s",
-                         comp->out_error);
-    }
+    if (pmlm_step_output(comp, VR_h_stable - VR_v, &h_stable, err, retry) != PMLM_OK)
+        return err->status;
     if (h > h_stable) {
         if (!comp->flag) {
             comp->flag = 1;

@@ -1,18 +1,19 @@
-/* The model interface shared by fmi2Functions.c and each model file (trajectory_fmu.c,
-   disturbance_fmu.c): the instance, the variable table of config.h and three hooks. */
+/* The model interface shared by the core (cosimulation.c) and each model file
+   (plant_fmu.c, ...): the instance, the variable table of config.h and the hooks. */
 #ifndef PMLM_MODEL_H
 #define PMLM_MODEL_H
 
 #include "errors.h"
 
-enum { T_REAL, T_INTEGER, T_BOOLEAN, T_STRING };
+/* T_ENUM: an Enumeration (FMI 3.0's Int64 family; an Integer in FMI 2.0) */
+enum { T_REAL, T_INTEGER, T_BOOLEAN, T_STRING, T_ENUM };
 enum { C_PARAMETER, C_INPUT, C_OUTPUT };
 enum { M_INSTANTIATED, M_INITIALIZATION, M_STEP, M_TERMINATED };
 
 /* One row of an interface table (pmlm_model/interfaces), as config.h writes it. */
 typedef struct {
     const char *name;
-    int type, causality;
+    int type, causality, enumeration;
     double start_real;
     int start_int;
     const char *start_string;
@@ -32,10 +33,17 @@ typedef struct {
    the oldest first (seq). */
 #define N_BAD (N_VARIABLES + 1)
 
+struct Instance;
+/* A standard's logger: status, category and the message as it is. */
+typedef void (*pmlm_log)(const struct Instance *, int status, const char *category,
+                         const char *message);
+
 typedef struct Instance {
     char *name;
-    void *logger_env;
-    void (*logger)(void *, const char *, int, const char *, const char *, ...);
+    int fmi;                      /* the standard: 2 or 3 (its adapter's rules) */
+    int me;                       /* a Model Exchange instance */
+    pmlm_log logger;
+    void *env, *callback;         /* the importer's environment and logger */
     double t;
     int mode, initialized;
     int logging_on, warnings_listed; /* SetDebugLogging: messages below Error pass if both */
@@ -82,6 +90,10 @@ extern const int MODEL_TIME_DEPENDENT_OUTPUTS;
    the parameter object (_params()), a warning logged as the Python FMUs log it, the
    rate of an input for this doStep. */
 double pmlm_output(Instance *comp, int slot);
+/* An output at the current point for a model's step (_output_value): PMLM_OK, or the
+   reason the outputs cannot be computed in err and whether a shorter step may pass. */
+pmlm_status pmlm_step_output(Instance *comp, int slot, double *x, pmlm_error *err,
+                             int *retry);
 const void *pmlm_params(Instance *comp, pmlm_error *err);
 /* Python's repr of a str, in out (size bytes). */
 void pmlm_str_repr(const char *s, char *out, size_t size);
