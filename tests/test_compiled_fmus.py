@@ -350,9 +350,9 @@ def test_cli_build_native(tmp_path):
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == str(tmp_path / "Trajectory.fmu")
     assert compiled.is_native(tmp_path / "Trajectory.fmu")
-    run = _run("build", "--native", "--fmi", "3", "--dest", tmp_path)
+    run = _run("build", "--native", "--no-execution-tool", "--dest", tmp_path)
     assert run.returncode == 2
-    assert "--fmi 3" in run.stderr and "Traceback" not in run.stderr
+    assert "--no-execution-tool" in run.stderr and "Traceback" not in run.stderr
     run = _run("build", "--native", "Plant", "--dest", tmp_path)
     assert run.returncode == 2 and "NAMES" in run.stderr and "Traceback" not in run.stderr
     (tmp_path / "Disturbance.fmu").write_text("not mine")

@@ -20,6 +20,9 @@ def _cmd_build(args: argparse.Namespace) -> int:
         if unknown:
             raise OptionError("NAMES", f"FMU names ({', '.join(FMU_NAMES)})",
                                 " ".join(unknown))
+        if args.no_execution_tool and args.native:
+            raise OptionError("--no-execution-tool", "--native without it (the compiled "
+                              'FMUs have needsExecutionTool="false")', "--no-execution-tool")
         if args.no_execution_tool and (fmi, args.interface) != ("2.0", "cs"):
             raise OptionError("--no-execution-tool",
                                 "--no-execution-tool with --fmi 2 --interface cs only",
@@ -45,19 +48,14 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
 
 def _build_native(args: argparse.Namespace) -> int:
-    """The compiled FMI 2.0 co-simulation FMUs (no Python inside; pmlm_model.fmus.compiled)."""
+    """The compiled FMUs of --fmi and --interface (no Python inside;
+    pmlm_model.fmus.compiled)."""
     from ..fmus.builder import BuildError, ForeignFmuError
     from ..fmus.compiled import build_native_fmus
 
-    for flag, given in ((f"--fmi {args.fmi}", args.fmi != "2"),
-                        (f"--interface {args.interface}", args.interface != "cs"),
-                        ("--no-execution-tool", args.no_execution_tool)):
-        if given:
-            return bad_input(OptionError(flag, "--native alone (the compiled FMUs are FMI 2.0 "
-                                         'co-simulation with needsExecutionTool="false")',
-                                         flag))
     try:
-        paths = build_native_fmus(args.names or None, dest=args.dest)
+        paths = build_native_fmus(args.names or None, dest=args.dest, fmi=_FMI[args.fmi],
+                                  interface=args.interface)
     except ForeignFmuError as exc:
         return bad_input(exc)
     except BuildError as exc:  # also no C compiler
@@ -87,7 +85,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "Exchange (the importing tool's solver integrates the plant; "
                         "OpenModelica, Dymola, Simulink)")
     p.add_argument("--native", action="store_true",
-                   help="compiled FMI 2.0 co-simulation FMUs that need no Python (built with "
-                        "$CC, zig or cc; sources/ inside); default folder: the cache's "
-                        "native/; run them with pmlm run --fmu-dir DEST")
+                   help="compiled FMUs that need no Python (built with $CC, zig or cc; "
+                        "sources/ inside), of --fmi and --interface; default folder: the "
+                        "cache's native/ (the variants other than FMI 2.0 co-simulation in "
+                        "its fmi<2|3>/<cs|me>/); run them with pmlm run --fmu-dir DEST")
     p.set_defaults(func=_cmd_build)

@@ -481,6 +481,7 @@ def _slave_info(files: dict[str, bytes], module: str, name: str, stamp: str, fmi
             inst = cls(instance_name="pmlm_build", resources=tmp)
             root = inst.to_xml() if fmi == "2.0" else None
             info = {"states": tuple(cls.STATES), "state_depends": dict(cls.STATE_DEPENDS),
+                    "nominals": tuple(cls.NOMINALS),
                     "table": inst.VARIABLES, "xml": root}
         finally:
             sys.path.remove(tmp)

@@ -1,17 +1,21 @@
-"""Compiled FMI 2.0 co-simulation FMUs that need no Python (``pmlm build --native``).
+"""Compiled FMUs that need no Python (``pmlm build --native``): FMI 2.0 and 3.0,
+co-simulation and Model Exchange, for each of the four models.
 
-Each FMU is the standard-free core ``csrc/cosimulation.c`` (instance, get/set, doStep, FMU
-state, the refusals of the Python FMUs with their messages), the standard's entry points
-``csrc/fmi2Functions.c`` over it, one model file
+Each FMU is the standard-free core ``csrc/cosimulation.c`` (instance, get/set, doStep, the
+continuous states, FMU state, the refusals of the Python FMUs of its standard with their
+messages), the standard's entry points ``csrc/fmi2Functions.c`` or ``csrc/fmi3Functions.c``
+over it (as the Reference-FMUs), one model file
 ``csrc/<model>_fmu.c`` that calls the C twins of the core (pmlm_model/core/c) where the
 Python slave calls the core, and a ``config.h`` generated here from the model's interface
 table (value references, names, types, start values, min/max; as the Reference-FMUs'
 config.h). It is compiled (``compiler()``: $CC, else zig cc for glibc 2.17 from the ziglang
 package, else cc) with the twins' flags (no FMA contraction, no fast math) into
-``binaries/linux64/<model>.so``; the FMU carries
-every C file under ``sources/`` (listed in ``<SourceFiles>``) so an importer can compile
-it for another platform. The modelDescription.xml is the Python FMU's (same variables,
-units, structure) with needsExecutionTool="false" and its own GUID.
+``binaries/<platform>/<model>.so`` (FMI 2.0: linux64, FMI 3.0: x86_64-linux); the FMU
+carries every C file under ``sources/`` (FMI 2.0: listed in ``<SourceFiles>``; FMI 3.0:
+in ``sources/buildDescription.xml``) so an importer can compile it for another platform.
+The modelDescription.xml is the Python FMU's of the same variant (the builder's functions:
+same variables, units, structure) with needsExecutionTool="false" and its own GUID
+(instantiationToken).
 
 """
 
@@ -37,7 +41,15 @@ CSRC = Path(__file__).resolve().parent / "csrc"
 #: after its model in fmu_src/, builder.MODELS).
 NATIVE_MODELS = builder.FMU_NAMES
 #: Changes whenever the layout of a native FMU changes.
-NATIVE_FORMAT = "native-fmi2-cs-1"
+NATIVE_FORMAT = "native-2"
+#: The variants: (FMI version, interface type) -> (the entry points in csrc/, the platform
+#: folder of the linux64 binary).
+VARIANTS = {
+    ("2.0", "cs"): ("fmi2Functions.c", "linux64"),
+    ("2.0", "me"): ("fmi2Functions.c", "linux64"),
+    ("3.0", "cs"): ("fmi3Functions.c", "x86_64-linux"),
+    ("3.0", "me"): ("fmi3Functions.c", "x86_64-linux"),
+}
 
 _C_TYPE = {REAL: "T_REAL", INTEGER: "T_INTEGER", BOOLEAN: "T_BOOLEAN", STRING: "T_STRING"}
 _C_CAUSALITY = {PARAMETER: "C_PARAMETER", "input": "C_INPUT", OUTPUT: "C_OUTPUT"}
@@ -66,9 +78,11 @@ def _row(v: Var) -> str:
             f"{_c_double(v.min)}, {_c_double(v.max)}}},")
 
 
-def config_header(model: str, guid: str) -> str:
-    """config.h of one model: its name, GUID, value references and variable table (the
-    value reference of a variable is its row in the interface table)."""
+def config_header(model: str, guid: str, interface: str = "cs",
+                  nominals: tuple[float, ...] = ()) -> str:
+    """config.h of one model: its name, GUID, interface type (MODEL_ME), value references,
+    variable table (the value reference of a variable is its row in the interface table)
+    and the nominals of its continuous states (the model class's NOMINALS)."""
     table = INTERFACES[model].VARIABLES
     n_out = sum(v.causality == OUTPUT for v in table)
     caps = getattr(INTERFACES[model], "CAPABILITIES", {})
@@ -81,13 +95,18 @@ def config_header(model: str, guid: str) -> str:
         f"#define N_VARIABLES {len(table)}",
         f"#define N_OUTPUTS {n_out}",
         f"#define MODEL_CAN_INTERPOLATE {int(bool(caps.get('canInterpolateInputs', False)))}",
-        f"#define MODEL_MAX_ORDER {int(caps.get('maxOutputDerivativeOrder', 0))}", "",
+        f"#define MODEL_MAX_ORDER {int(caps.get('maxOutputDerivativeOrder', 0))}",
+        f"#define MODEL_ME {int(interface == 'me')}",
+        f"#define N_STATES {len(nominals)}", "",
         "enum {",
         *(f"    VR_{v.name} = {i}," for i, v in enumerate(table)),
         "};", "",
         "static const pmlm_var VARIABLES[N_VARIABLES] = {",
         *(_row(v) for v in table),
-        "};", "", "#endif", "",
+        "};", "",
+        "static const double NOMINALS[N_STATES + 1] = {"
+        + ", ".join([*(_c_double(x) for x in nominals), "0.0"]) + "};", "",
+        "#endif", "",
     ]
     return "\n".join(lines)
 
@@ -103,9 +122,10 @@ def model_file(model: str) -> str:
     return builder.MODELS[model][0].removesuffix(".py") + "_fmu.c"
 
 
-def _glue_files(model: str) -> list[Path]:
-    return [CSRC / "cosimulation.c", CSRC / "cosimulation.h", CSRC / "fmi2Functions.c",
-            CSRC / "model.h", CSRC / "stateless.h", CSRC / model_file(model)]
+def _glue_files(model: str, fmi: str = "2.0") -> list[Path]:
+    entries = VARIANTS[(fmi, "cs")][0]
+    return [CSRC / n for n in ("cosimulation.c", "cosimulation.h", entries, "model.h",
+                               "nostates.h", "stateless.h", model_file(model))]
 
 
 def native_stamp() -> str:
@@ -149,39 +169,82 @@ def _compile(src: Path, out: Path, cc: list[str]) -> None:
                                  f"{run.stderr.strip()}")
 
 
-def _model_description(model: str, guid: str, sources: list[str]) -> bytes:
-    """The Python FMU's modelDescription.xml with this FMU's GUID, needsExecutionTool
-    false and its <SourceFiles>."""
-    stamp = builder.source_stamp()[:12]
-    resources, module = builder._resources(stamp, model)
-    info = builder._slave_info(resources, module, model, stamp, "2.0")
-    root = ET.fromstring(builder._complete_xml(info["xml"], info["table"], model, guid))
-    cosim = root.find("CoSimulation")
-    cosim.set("needsExecutionTool", "false")
-    for child in list(cosim):
-        cosim.remove(child)
-    files = ET.SubElement(cosim, "SourceFiles")
-    for name in sources:
-        ET.SubElement(files, "File", {"name": name})
+def _slave(model: str, fmi: str, interface: str) -> dict:
+    """The Python FMU's slave of this variant as the builder sees it (its table, states,
+    FMI 2.0 XML)."""
+    stamp = builder.source_stamp(fmi)[:12]
+    resources, module = builder._resources(stamp, model, fmi, interface)
+    return builder._slave_info(resources, module, model, stamp, fmi)
+
+
+def _nominals(info: dict) -> tuple[float, ...]:
+    """The nominal of each continuous state (model.py: NOMINALS, else 1.0)."""
+    return tuple(info.get("nominals") or (1.0,) * len(info["states"]))
+
+
+def _model_description(model: str, guid: str, sources: list[str], info: dict, fmi: str,
+                       interface: str) -> bytes:
+    """The Python FMU's modelDescription.xml of this variant (builder._complete_xml,
+    builder.fmi3_model_description) with this FMU's GUID, needsExecutionTool false and (FMI
+    2.0) its <SourceFiles>."""
+    element = builder._INTERFACE_ELEMENT[interface]
+    if fmi == "3.0":
+        root = ET.fromstring(builder.fmi3_model_description(interface, model, guid, info))
+        root.find(element).set("needsExecutionTool", "false")
+    else:
+        states = info["states"] if interface == "me" else ()
+        root = ET.fromstring(builder._complete_xml(info["xml"], info["table"], model, guid,
+                                                   interface, states, info["state_depends"]))
+        node = root.find(element)
+        node.set("needsExecutionTool", "false")
+        for child in list(node):
+            node.remove(child)
+        files = ET.SubElement(node, "SourceFiles")
+        for name in sources:
+            ET.SubElement(files, "File", {"name": name})
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
 
 
-def native_guid(model: str) -> str:
-    """The GUID of ``model``'s compiled FMU built from the current sources."""
-    return builder._guid(native_stamp(), model)
+def build_description(model: str, sources: list[str]) -> bytes:
+    """sources/buildDescription.xml of an FMI 3.0 FMU (FMI 3.0 section 2.4: one
+    BuildConfiguration, its C files, the twins' flags)."""
+    root = ET.Element("fmiBuildDescription", {"fmiVersion": "3.0"})
+    config = ET.SubElement(root, "BuildConfiguration", {"modelIdentifier": model})
+    files = ET.SubElement(config, "SourceFileSet", {
+        "language": "C99", "compilerOptions": " ".join(twins.CFLAGS)})
+    for name in sources:
+        ET.SubElement(files, "SourceFile", {"name": name})
+    ET.SubElement(config, "Library", {"name": "m"})
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
+
+
+def native_guid(model: str, fmi: str = "2.0", interface: str = "cs") -> str:
+    """The GUID (instantiationToken) of ``model``'s compiled FMU of this variant built from
+    the current sources."""
+    return builder.fmu_guid(native_stamp(), model, fmi, interface)
 
 
 #: ``path`` is a compiled FMU of this builder (it carries sources/cosimulation.c).
 is_native = builder.is_compiled
 
 
-def build_native_fmus(names: list[str] | None = None, dest: str | Path | None = None
-                      ) -> list[Path]:
-    """Build the compiled FMUs ``names`` (default: all of ``NATIVE_MODELS``) into ``dest``
-    (default: the cache's ``native`` subfolder); returns their paths. Raises
+def native_dest(fmi: str = "2.0", interface: str = "cs") -> Path:
+    """The cache folder of one variant's compiled FMUs: ``native/`` for FMI 2.0
+    co-simulation, ``native/fmi<major>/<interface>/`` for the others."""
+    return builder.default_dest() / "native" / builder._variant_folder(fmi, interface)
+
+
+def build_native_fmus(names: list[str] | None = None, dest: str | Path | None = None,
+                      fmi: str = "2.0", interface: str = "cs") -> list[Path]:
+    """Build the compiled FMUs ``names`` (default: all of ``NATIVE_MODELS``) of FMI version
+    ``fmi`` ("2.0", "3.0") and interface type ``interface`` ("cs", "me") into ``dest``
+    (default: ``native_dest(fmi, interface)``); returns their paths. Raises
     CompilerMissingError without a C compiler, BuildError if a build or fmpy validation fails,
-    ForeignFmuError if a file it would replace is not one this project wrote."""
+    ForeignFmuError if a file it would replace is not one this project wrote, ValueError for
+    an unknown variant."""
+    builder._check_variant(fmi, interface)
     names = list(names or NATIVE_MODELS)
     for n in names:
         if n not in NATIVE_MODELS:
@@ -199,31 +262,38 @@ def build_native_fmus(names: list[str] | None = None, dest: str | Path | None = 
             builder._refuse_foreign(Path(dest) / f"{n}.fmu")
         dest = Path(dest)
     else:
-        dest = builder.default_dest() / "native"
+        dest = native_dest(fmi, interface)
     cache.trusted_dir(dest)
     dest.mkdir(parents=True, exist_ok=True)
     digest = native_stamp()
-    return [_build_one(n, digest, dest, cc) for n in names]
+    return [_build_one(n, digest, dest, cc, fmi, interface) for n in names]
 
 
-def _build_one(model: str, digest: str, dest: Path, cc: list[str]) -> Path:
+def _build_one(model: str, digest: str, dest: Path, cc: list[str], fmi: str,
+               interface: str) -> Path:
     from fmpy.validation import validate_fmu
 
-    guid = builder._guid(digest, model)  # = native_guid(model)
+    guid = builder.fmu_guid(digest, model, fmi, interface)  # = native_guid(...)
+    info = _slave(model, fmi, interface)
+    platform = VARIANTS[(fmi, interface)][1]
     files: dict[str, bytes] = {}
     with tempfile.TemporaryDirectory(prefix="pmlm_native_", dir=cache.private_tmpdir()) as tmp:
         src = Path(tmp, "sources")
         src.mkdir()
-        for p in [*_twin_files(), *_glue_files(model)]:
+        for p in [*_twin_files(), *_glue_files(model, fmi)]:
             shutil.copyfile(p, src / p.name)
-        (src / "config.h").write_text(config_header(model, guid), encoding="utf-8")
+        (src / "config.h").write_text(config_header(model, guid, interface, _nominals(info)),
+                                      encoding="utf-8")
         lib = Path(tmp, f"{model}.so")
         _compile(src, lib, cc)
-        files[f"binaries/linux64/{model}.so"] = lib.read_bytes()
+        files[f"binaries/{platform}/{model}.so"] = lib.read_bytes()
         for p in sorted(src.iterdir()):
             files[f"sources/{p.name}"] = p.read_bytes()
         c_files = sorted(p.name for p in src.glob("*.c"))
-    files["modelDescription.xml"] = _model_description(model, guid, c_files)
+    if fmi == "3.0":
+        files["sources/buildDescription.xml"] = build_description(model, c_files)
+    files["modelDescription.xml"] = _model_description(model, guid, c_files, info, fmi,
+                                                       interface)
     data = builder._zip_bytes(files)
     path = dest / f"{model}.fmu"
     tmp_path = dest / f".{model}.fmu.{os.getpid()}.tmp"
@@ -232,7 +302,8 @@ def _build_one(model: str, digest: str, dest: Path, cc: list[str]) -> Path:
         tmp_path.write_bytes(data)
         problems = validate_fmu(str(tmp_path))
         if problems:
-            raise builder.BuildError(f"{model}.fmu fails fmpy validation:\n  "
+            raise builder.BuildError(f"{model}.fmu (FMI {fmi} {interface}, compiled) fails "
+                                     "fmpy validation:\n  "
                                      + "\n  ".join(problems))
         os.replace(tmp_path, path)
     except OSError as exc:

@@ -5,6 +5,7 @@
 
 #include "controller.h"
 #include "model.h"
+#include "nostates.h"
 
 const int MODEL_TIME_DEPENDENT_OUTPUTS = 0;
 
@@ -126,4 +127,13 @@ pmlm_status model_step(Instance *comp, double t, double h, pmlm_error *err, int 
     } else
         comp->flag = 0;
     return PMLM_OK;
+}
+
+int model_next_event(Instance *comp, const void *po, double t, double *next)
+{
+    (void)comp;
+    (void)po;
+    (void)t;
+    (void)next;
+    return 0;
 }

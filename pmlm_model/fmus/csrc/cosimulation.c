@@ -177,7 +177,7 @@ static double output(Instance *c, int slot)
     if (!po || model_outputs(c, po, out, &err) != PMLM_OK) {
         for (j = 0; j < N_OUTPUTS; j++)
             if (!c->known[j]) {
-                c->vals[j] = c->last[j];
+                c->vals[j] = c->me ? NAN : c->last[j];
                 c->known[j] = 1;
             }
         c->out_retry = model_shorter_step(&err);
@@ -190,7 +190,7 @@ static double output(Instance *c, int slot)
         if (!isfinite(out[j])) {
             if (k < 0)
                 k = j;
-            out[j] = c->last[j];
+            out[j] = c->me ? NAN : c->last[j];
         } else
             c->last[j] = out[j];
         c->vals[j] = out[j];
@@ -338,7 +338,7 @@ static void reset_values(Instance *c)
 /* ---- instance --------------------------------------------------------------------- */
 
 Instance *pmlm_instantiate(const char *name, int fmi, int logging_on, pmlm_log logger,
-                           void *env, void *callback)
+                           void *env, void (*callback)(void))
 {
     Instance *c = calloc(1, sizeof *c);
     if (!c)
@@ -982,4 +982,136 @@ int pmlm_deserialize_state(Instance *c, const char *call, const char *data, size
                           !s->copy.init_error;
     *state = s;
     return S_OK;
+}
+
+/* ---- Model Exchange: model.py's continuous-time calls, the same in FMI 2.0 and 3.0 ---- */
+
+/* Python's repr of a list of floats, in out (size bytes). */
+static void list_repr(const double x[], size_t n, char *out, size_t size)
+{
+    size_t k, len = 0;
+    char r[32];
+    out[len++] = '[';
+    for (k = 0; k < n && len + 40 < size; k++) {
+        pmlm_repr(x[k], r);
+        len += (size_t)snprintf(out + len, size - len, "%s%s", k ? ", " : "", r);
+    }
+    snprintf(out + len, size - len, "]");
+}
+
+/* set_time: a non-finite time is refused (logged); the call passes. */
+int pmlm_set_time(Instance *c, double t)
+{
+    if (!isfinite(t)) {
+        char r[32];
+        pmlm_repr(t, r);
+        free(fault(c, "setTime(%s) refused: not a finite time", r));
+        return S_OK;
+    }
+    if (t != c->t) {
+        c->t = t;
+        c->have_vals = 0;
+    }
+    return S_OK;
+}
+
+int pmlm_get_continuous_states(Instance *c, double x[], size_t n)
+{
+    double v[N_STATES + 1];
+    int k;
+    model_states(c, v);
+    for (k = 0; (size_t)k < n && k < N_STATES; k++)
+        x[k] = v[k];
+    return S_OK;
+}
+
+/* set_continuous_states: a wrong count or a non-finite value is refused (logged). */
+int pmlm_set_continuous_states(Instance *c, const double x[], size_t n)
+{
+    size_t k;
+    int ok = n == (size_t)N_STATES;
+    for (k = 0; k < n; k++)
+        ok &= isfinite(x[k]) != 0;
+    if (!ok) {
+        char r[MSG / 2];
+        list_repr(x, n, r, sizeof r);
+        free(fault(c, "setContinuousStates(%s) refused: %d finite values expected", r,
+                   N_STATES));
+        return S_OK;
+    }
+    model_set_states(c, x);
+    c->have_vals = 0;
+    return S_OK;
+}
+
+/* get_continuous_state_derivatives: fails (logged) where they cannot be computed. */
+int pmlm_get_derivatives(Instance *c, double dx[], size_t n)
+{
+    double d[N_STATES + 1];
+    pmlm_error err;
+    const void *po;
+    size_t k;
+    int finite = 1;
+    if (N_STATES == 0)
+        return S_OK;
+    err.status = PMLM_OK;
+    err.message[0] = 0;
+    po = params(c, &err);
+    if (!po || model_derivatives(c, po, d, &err) != PMLM_OK) {
+        free(fault(c, "%s", err.message));
+        return S_ERROR;
+    }
+    for (k = 0; (int)k < N_STATES; k++)
+        finite &= isfinite(d[k]) != 0;
+    if (!finite) {
+        char r[MSG / 2];
+        list_repr(d, N_STATES, r, sizeof r);
+        free(fault(c, "the state derivatives %s are not finite", r));
+        return S_ERROR;
+    }
+    for (k = 0; k < n && (int)k < N_STATES; k++)
+        dx[k] = d[k];
+    return S_OK;
+}
+
+int pmlm_get_nominals(Instance *c, double x[], size_t n)
+{
+    size_t k;
+    (void)c;
+    for (k = 0; k < n; k++)
+        x[k] = (int)k < N_STATES ? NOMINALS[k] : 1.0;
+    return S_OK;
+}
+
+/* update_discrete_states: nothing jumps; the next time event, if any (once initialised). */
+int pmlm_update_discrete_states(Instance *c, int *next_defined, double *next)
+{
+    pmlm_error err;
+    const void *po;
+    *next_defined = 0;
+    *next = 0.0;
+    if (!c->initialized)
+        return S_OK;
+    err.status = PMLM_OK;
+    err.message[0] = 0;
+    po = params(c, &err);
+    if (!po) {
+        free(fault(c, "%s", err.message));
+        return S_ERROR;
+    }
+    *next_defined = model_next_event(c, po, c->t, next);
+    return S_OK;
+}
+
+/* next_breakpoint: the first of points[0..n) after t (beyond a relative 1e-12); 0: none. */
+int pmlm_next_breakpoint(const double *points, int n, double t, double *next)
+{
+    int k, found = 0;
+    double after = t + 1e-12 * fmax(1.0, fabs(t));
+    for (k = 0; k < n; k++)
+        if (points[k] > after && (!found || points[k] < *next)) {
+            *next = points[k];
+            found = 1;
+        }
+    return found;
 }

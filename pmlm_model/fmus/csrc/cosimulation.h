@@ -15,7 +15,7 @@ enum { S_OK, S_WARNING, S_DISCARD, S_ERROR, S_FATAL };
 
 /* A new instance of standard `fmi` (2 or 3) that logs through `log` (NULL: no memory). */
 Instance *pmlm_instantiate(const char *name, int fmi, int logging_on, pmlm_log logger,
-                           void *env, void *callback);
+                           void *env, void (*callback)(void));
 void pmlm_free_instance(Instance *c);
 void pmlm_reset(Instance *c);
 void pmlm_set_debug_logging(Instance *c, int on, size_t n, const char *const categories[]);
@@ -46,5 +46,14 @@ size_t pmlm_state_size(const void *state);
 int pmlm_serialize_state(const void *state, char *data, size_t size);
 int pmlm_deserialize_state(Instance *c, const char *call, const char *data, size_t size,
                            void **state);
+
+/* Model Exchange (model.py): the time, the continuous states, their derivatives and
+   nominals, the time events. */
+int pmlm_set_time(Instance *c, double t);
+int pmlm_get_continuous_states(Instance *c, double x[], size_t n);
+int pmlm_set_continuous_states(Instance *c, const double x[], size_t n);
+int pmlm_get_derivatives(Instance *c, double dx[], size_t n);
+int pmlm_get_nominals(Instance *c, double x[], size_t n);
+int pmlm_update_discrete_states(Instance *c, int *next_defined, double *next);
 
 #endif

@@ -92,3 +92,17 @@ pmlm_status model_outputs(Instance *comp, const void *po, double *out, pmlm_erro
     out[0] = pmlm_pulse_train_force(&((const params *)po)->pt, comp->t);
     return PMLM_OK;
 }
+
+int model_next_event(Instance *comp, const void *po, double t, double *next)
+{
+    const pmlm_pulse_train *pt = &((const params *)po)->pt;
+    pmlm_real *points = malloc((2 * (size_t)pt->n_starts + 1) * sizeof *points);
+    int n, found;
+    (void)comp;
+    if (!points)
+        return 0;
+    n = pmlm_pulse_train_breakpoints(pt, points);
+    found = pmlm_next_breakpoint(points, n, t, next);
+    free(points);
+    return found;
+}

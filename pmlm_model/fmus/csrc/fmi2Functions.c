@@ -2,6 +2,7 @@
    over the standard-free core cosimulation.c: the FMI 2.0 types, the logger (a printf
    format) and the function names in messages. */
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -59,6 +60,21 @@ static void logger2(const Instance *c, int status, const char *category, const c
     free(esc);
 }
 
+/* A function of the other interface type: logged (as the Python FMUs' binary does). */
+static int wrong_kind(const Instance *c, int me, const char *fn)
+{
+    char msg[300];
+    if (c->me == me)
+        return 0;
+    snprintf(msg, sizeof msg, "%s: not a function of a %s instance", fn,
+             c->me ? "Model Exchange" : "co-simulation");
+    logger2(c, fmi2Error, "logStatusError", msg);
+    return 1;
+}
+
+#define CS(x, fn) if (wrong_kind((Instance *)(x), 0, fn)) return fmi2Error
+#define ME(x, fn) if (wrong_kind((Instance *)(x), 1, fn)) return fmi2Error
+
 /* ---- instance --------------------------------------------------------------------- */
 
 FMI2_EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
@@ -69,23 +85,28 @@ FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
                                           const fmi2CallbackFunctions *functions,
                                           fmi2Boolean visible, fmi2Boolean loggingOn)
 {
+    const fmi2Type served = MODEL_ME ? fmi2ModelExchange : fmi2CoSimulation;
+    Instance *c;
     (void)resources;
     (void)visible;
-    if (!instanceName || fmuType != fmi2CoSimulation || !fmuGUID ||
-        strcmp(fmuGUID, MODEL_GUID) != 0) {
+    if (!instanceName || fmuType != served || !fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
         if (functions && functions->logger)
             functions->logger(functions->componentEnvironment, instanceName ? instanceName : "",
                               fmi2Error, "logStatusError",
                               "%s: fmi2Instantiate refused: %s", MODEL_NAME,
                               !instanceName ? "no instance name"
-                              : fmuType != fmi2CoSimulation
-                                  ? "this FMU supports co-simulation only"
+                              : fmuType != served
+                                  ? (MODEL_ME ? "this FMU supports Model Exchange only"
+                                              : "this FMU supports co-simulation only")
                                   : "the GUID is not this FMU's (" MODEL_GUID ")");
         return NULL;
     }
-    return pmlm_instantiate(instanceName, 2, loggingOn, logger2,
-                            functions ? functions->componentEnvironment : NULL,
-                            functions ? (void *)functions->logger : NULL);
+    c = pmlm_instantiate(instanceName, 2, loggingOn, logger2,
+                         functions ? functions->componentEnvironment : NULL,
+                         functions ? (void (*)(void))functions->logger : NULL);
+    if (c)
+        c->me = MODEL_ME;
+    return c;
 }
 
 FMI2_EXPORT void fmi2FreeInstance(fmi2Component c) { pmlm_free_instance(c); }
@@ -170,6 +191,7 @@ FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
                                   fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     (void)noSetFMUStatePriorToCurrentPoint;
+    CS(c, "fmi2DoStep");
     return (fmi2Status)pmlm_do_step(c, t, h);
 }
 
@@ -228,6 +250,7 @@ FMI2_EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c,
                                                    const fmi2Integer order[],
                                                    const fmi2Real value[])
 {
+    CS(c, "fmi2SetRealInputDerivatives");
     return (fmi2Status)pmlm_set_input_derivatives(c, "fmi2SetRealInputDerivatives", vr, n,
                                                   order, value);
 }
@@ -237,6 +260,7 @@ FMI2_EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c,
                                                     const fmi2Integer order[],
                                                     fmi2Real value[])
 {
+    CS(c, "fmi2GetRealOutputDerivatives");
     return (fmi2Status)pmlm_get_output_derivatives(c, "fmi2GetRealOutputDerivatives", vr, n,
                                                    order, value);
 }
@@ -296,4 +320,92 @@ FMI2_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte d
 {
     return (fmi2Status)pmlm_deserialize_state(c, "fmi2DeSerializeFMUstate", data, size,
                                               state);
+}
+
+/* ---- Model Exchange ------------------------------------------------------------------ */
+
+typedef struct {
+    fmi2Boolean newDiscreteStatesNeeded;
+    fmi2Boolean terminateSimulation;
+    fmi2Boolean nominalsOfContinuousStatesChanged;
+    fmi2Boolean valuesOfContinuousStatesChanged;
+    fmi2Boolean nextEventTimeDefined;
+    fmi2Real nextEventTime;
+} fmi2EventInfo;
+
+FMI2_EXPORT fmi2Status fmi2EnterEventMode(fmi2Component c)
+{
+    ME(c, "fmi2EnterEventMode");
+    return fmi2OK;
+}
+
+FMI2_EXPORT fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info)
+{
+    int defined = 0;
+    double next = 0.0;
+    fmi2Status s;
+    ME(c, "fmi2NewDiscreteStates");
+    s = (fmi2Status)pmlm_update_discrete_states(c, &defined, &next);
+    memset(info, 0, sizeof *info);
+    info->nextEventTimeDefined = defined;
+    info->nextEventTime = next;
+    return s;
+}
+
+FMI2_EXPORT fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
+{
+    ME(c, "fmi2EnterContinuousTimeMode");
+    return fmi2OK;
+}
+
+FMI2_EXPORT fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
+                                                   fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                                   fmi2Boolean *enterEventMode,
+                                                   fmi2Boolean *terminateSimulation)
+{
+    (void)noSetFMUStatePriorToCurrentPoint;
+    ME(c, "fmi2CompletedIntegratorStep");
+    *enterEventMode = 0;
+    *terminateSimulation = 0;
+    return fmi2OK;
+}
+
+FMI2_EXPORT fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
+{
+    ME(c, "fmi2SetTime");
+    return (fmi2Status)pmlm_set_time(c, time);
+}
+
+FMI2_EXPORT fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
+{
+    ME(c, "fmi2SetContinuousStates");
+    return (fmi2Status)pmlm_set_continuous_states(c, x, nx);
+}
+
+FMI2_EXPORT fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
+{
+    ME(c, "fmi2GetContinuousStates");
+    return (fmi2Status)pmlm_get_continuous_states(c, x, nx);
+}
+
+FMI2_EXPORT fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
+{
+    ME(c, "fmi2GetDerivatives");
+    return (fmi2Status)pmlm_get_derivatives(c, derivatives, nx);
+}
+
+FMI2_EXPORT fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[],
+                                                         size_t nx)
+{
+    ME(c, "fmi2GetNominalsOfContinuousStates");
+    return (fmi2Status)pmlm_get_nominals(c, x_nominal, nx);
+}
+
+FMI2_EXPORT fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[],
+                                              size_t ni)
+{
+    (void)eventIndicators;
+    (void)ni;
+    ME(c, "fmi2GetEventIndicators");
+    return fmi2OK;
 }

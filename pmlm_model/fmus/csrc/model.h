@@ -43,7 +43,8 @@ typedef struct Instance {
     int fmi;                      /* the standard: 2 or 3 (its adapter's rules) */
     int me;                       /* a Model Exchange instance */
     pmlm_log logger;
-    void *env, *callback;         /* the importer's environment and logger */
+    void *env;                    /* the importer's environment */
+    void (*callback)(void);       /* its logger (the standard's type) */
     double t;
     int mode, initialized;
     int logging_on, warnings_listed; /* SetDebugLogging: messages below Error pass if both */
@@ -83,6 +84,15 @@ pmlm_status model_step(Instance *comp, double t, double h, pmlm_error *err, int 
    The rates of the outputs vr[0..n) must be set (by output slot); others may be. */
 pmlm_status model_output_rates(Instance *comp, const void *po, const unsigned int *vr,
                                size_t n, double *rates, pmlm_error *err);
+/* Model Exchange: the N_STATES continuous states (config.h; _state_values), the host's
+   states (set_continuous_states), their derivatives (_derivatives), the first time event
+   after t (_next_event: 1 and *next, or 0 if none). */
+void model_states(const Instance *comp, double *x);
+void model_set_states(Instance *comp, const double *x);
+pmlm_status model_derivatives(Instance *comp, const void *po, double *dx, pmlm_error *err);
+int model_next_event(Instance *comp, const void *po, double t, double *next);
+/* For model_next_event: the first of points[0..n) after t (model.next_breakpoint). */
+int pmlm_next_breakpoint(const double *points, int n, double t, double *next);
 /* 0: the outputs depend on the inputs and parameters only (not on time or state). */
 extern const int MODEL_TIME_DEPENDENT_OUTPUTS;
 

@@ -149,3 +149,30 @@ pmlm_status model_step(Instance *comp, double t, double h, pmlm_error *err, int 
     }
     return PMLM_OK;
 }
+
+/* Model Exchange: the states (y, y_dot); their derivatives y_dot and core.acceleration. */
+void model_states(const Instance *comp, double *x) { state(comp, &x[0], &x[1]); }
+
+void model_set_states(Instance *comp, const double *x)
+{
+    comp->xs[0] = x[0];
+    comp->xs[1] = x[1];
+}
+
+pmlm_status model_derivatives(Instance *comp, const void *po, double *dx, pmlm_error *err)
+{
+    const pmlm_value *v = comp->val;
+    double y, y_dot;
+    state(comp, &y, &y_dot);
+    dx[0] = y_dot;
+    return pmlm_acceleration(po, comp->t, y, y_dot, v[VR_v].r, v[VR_F_ext].r, &dx[1], err);
+}
+
+int model_next_event(Instance *comp, const void *po, double t, double *next)
+{
+    (void)comp;
+    (void)po;
+    (void)t;
+    (void)next;
+    return 0;
+}

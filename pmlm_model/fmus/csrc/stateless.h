@@ -1,10 +1,12 @@
 /* The model hooks of a model without states or steps of its own (Trajectory, Disturbance):
-   outputs are functions of time and the parameters alone, as fmu_src/model.py's defaults.
+   outputs are functions of time and the parameters alone, as fmu_src/model.py's defaults
+   (each model file adds its model_next_event).
    Included once, by that model's file. */
 #ifndef PMLM_STATELESS_H
 #define PMLM_STATELESS_H
 
 #include "model.h"
+#include "nostates.h"
 
 pmlm_status model_initialize(Instance *comp, const void *po, pmlm_error *err)
 {

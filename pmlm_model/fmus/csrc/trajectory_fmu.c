@@ -31,3 +31,10 @@ pmlm_status model_outputs(Instance *comp, const void *po, double *out, pmlm_erro
     pmlm_trajectory_evaluate(po, comp->t, out);
     return PMLM_OK;
 }
+
+int model_next_event(Instance *comp, const void *po, double t, double *next)
+{
+    pmlm_real points[2];
+    (void)comp;
+    return pmlm_next_breakpoint(points, pmlm_trajectory_breakpoints(po, points), t, next);
+}
