@@ -26,7 +26,8 @@ int pmlm_exit_initialization(Instance *c);
 int pmlm_terminate(Instance *c);
 
 /* One value of type `type` (T_REAL ...; in FMI 3.0 T_ENUM: an Enumeration's Int64) by
-   value reference; `call` names the function in messages ("Get", "Set"). */
+   value reference (FMI 3.0: N_VARIABLES is the time); refusals logged in the standard's
+   words. */
 void pmlm_get(Instance *c, int type, unsigned int vr, pmlm_value *out);
 void pmlm_set(Instance *c, int type, unsigned int vr, pmlm_value value);
 
@@ -35,7 +36,7 @@ int pmlm_set_input_derivatives(Instance *c, const char *call, const unsigned int
                                size_t n, const int order[], const double value[]);
 int pmlm_get_output_derivatives(Instance *c, const char *call, const unsigned int vr[],
                                 size_t n, const int order[], double value[]);
-/* Log `call`'s refusal (a function this FMU does not provide): S_ERROR. */
+/* Log `what` (a function this FMU does not provide) as a fault: S_ERROR. */
 int pmlm_unsupported(Instance *c, const char *what);
 
 /* FMU states; `call` names the function in messages. */
