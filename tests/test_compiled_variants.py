@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import json
 import math
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -493,3 +494,36 @@ def test_native_dest_per_variant():
     assert compiled.native_dest().name == "native"
     with pytest.raises(ValueError, match="unknown FMI interface 'x'"):
         compiled.build_native_fmus(["Trajectory"], fmi="3.0", interface="x")
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="fmpy compiles sources with cmake")
+def test_fmi3_compile_from_build_description(variant_fmus, tmp_path):
+    """fmpy's compile-from-source of an FMI 3.0 FMU (sources/buildDescription.xml, cmake
+    and the machine's compiler) gives a plant with the shipped binary's numbers."""
+    from fmpy.build import build_platform_binary
+
+    shipped = variant_fmus("3.0", "cs")["PMLMPlant"][0]
+    unzip = tmp_path / "rebuilt"
+    with zipfile.ZipFile(shipped) as zf:
+        zf.extractall(unzip)
+    shutil.rmtree(unzip / "binaries")
+    (tmp_path / "build").mkdir()
+    build_platform_binary(unzip, build_dir=tmp_path / "build")
+    assert (unzip / "binaries" / "x86_64-linux" / "PMLMPlant.so").is_file()
+    rebuilt = tmp_path / "PMLMPlant.fmu"
+    with zipfile.ZipFile(rebuilt, "w") as zf:
+        for p in sorted(unzip.rglob("*")):
+            if p.is_file():
+                zf.write(p, p.relative_to(unzip).as_posix())
+    a, b = Driver(shipped, tmp_path / "a", "3.0", "cs"), Driver(rebuilt, tmp_path / "b",
+                                                                "3.0", "cs")
+    for d in (a, b):
+        d.set("dm_amp", 0.3)
+        d.start()
+        t = 0.0
+        for k in range(200):
+            d.set("v", 2.0 * math.sin(0.1 * k))
+            d.get("y", "y_dot", "y_ddot", "m_actual")
+            d.step(t, 1e-3)
+            t += 1e-3
+    _same(a, b)
