@@ -527,3 +527,40 @@ def test_fmi3_compile_from_build_description(variant_fmus, tmp_path):
             d.step(t, 1e-3)
             t += 1e-3
     _same(a, b)
+
+
+@pytest.mark.parametrize(("fmi", "interface"), VARIANTS)
+def test_instantiation_refusals(variant_fmus, tmp_path, fmi, interface):
+    """A token (GUID) that is not the FMU's, or (FMI 2.0) the other interface type: no
+    instance, the reason logged."""
+    from fmpy import extract, read_model_description
+
+    native = variant_fmus(fmi, interface)["Trajectory"][0]
+    md = read_model_description(str(native))
+    unzip = extract(str(native), unzipdir=str(tmp_path / "u"))
+    log: list[str] = []
+    if fmi == "3.0":
+        from fmpy.fmi3 import FMU3Model, FMU3Slave
+
+        fmu = (FMU3Model if interface == "me" else FMU3Slave)(
+            guid="{not-this-one}", unzipDirectory=unzip, modelIdentifier="Trajectory",
+            instanceName="x")
+        with pytest.raises(Exception, match="Failed to instantiate"):
+            fmu.instantiate(logMessage=lambda env, s, cat, msg: log.append(msg.decode()))
+        assert log == ["Trajectory: fmi3Instantiate refused: the instantiationToken is not "
+                       f"this FMU's ({md.guid})"]
+    else:
+        from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+        statuses: list[int] = []
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(
+            lambda env, name, s, cat, msg: statuses.append((s, cat.decode())))
+        args = dict(unzipDirectory=unzip, modelIdentifier="Trajectory", instanceName="x")
+        for kind, guid in ((FMU2Slave, md.guid), (FMU2Model, "{not-this-one}")):
+            with pytest.raises(Exception, match="Failed to instantiate"):
+                kind(guid=guid, **args).instantiate(callbacks=cb)  # co-simulation, a GUID
+        assert statuses == [(3, "logStatusError")] * 2
+        fmu = FMU2Model(guid=md.guid, **args)
+        fmu.instantiate(callbacks=cb)  # this one
+        fmu.freeInstance()
