@@ -443,7 +443,7 @@ FMI3_EXPORT fmi3Status fmi3EnterStepMode(fmi3Instance instance)
     return fmi3OK;
 }
 
-/* The Python FMI 3.0 slaves have no get_output_derivatives. */
+/* The Python FMI 3.0 slaves have no get_output_derivatives, nor these FMUs. */
 FMI3_EXPORT fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance,
                                                 const fmi3ValueReference vr[], size_t nvr,
                                                 const fmi3Int32 order[], fmi3Float64 values[],
@@ -455,7 +455,8 @@ FMI3_EXPORT fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance,
     (void)values;
     (void)nValues;
     CS(instance, "fmi3GetOutputDerivatives");
-    return unsupported(c, "fmi3GetOutputDerivatives");
+    return unsupported(c, "fmi3GetOutputDerivatives (the FMU declares no output "
+                          "derivatives in FMI 3.0)");
 }
 
 FMI3_EXPORT fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,
