@@ -159,12 +159,12 @@ def generated_by(path: Path, tag: str = GENERATION_TOOL_TAG) -> bool:
 
 
 #: The member only a compiled FMU (pmlm_model.fmus.compiled) carries.
-_COMPILED_MARK = "sources/fmi2Functions.c"
+_COMPILED_MARK = "sources/cosimulation.c"
 
 
 def is_compiled(path: Path) -> bool:
     """``path`` is a compiled FMU of this builder (``pmlm build --native``: it carries
-    sources/fmi2Functions.c and no Python)."""
+    sources/cosimulation.c and no Python)."""
     try:
         with zipfile.ZipFile(path) as zf:
             return _COMPILED_MARK in zf.namelist() and generated_by(path)
@@ -481,6 +481,7 @@ def _slave_info(files: dict[str, bytes], module: str, name: str, stamp: str, fmi
             inst = cls(instance_name="pmlm_build", resources=tmp)
             root = inst.to_xml() if fmi == "2.0" else None
             info = {"states": tuple(cls.STATES), "state_depends": dict(cls.STATE_DEPENDS),
+                    "nominals": tuple(cls.NOMINALS),
                     "table": inst.VARIABLES, "xml": root}
         finally:
             sys.path.remove(tmp)

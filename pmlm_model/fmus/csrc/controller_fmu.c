@@ -5,6 +5,7 @@
 
 #include "controller.h"
 #include "model.h"
+#include "nostates.h"
 
 const int MODEL_TIME_DEPENDENT_OUTPUTS = 0;
 
@@ -111,12 +112,8 @@ pmlm_status model_step(Instance *comp, double t, double h, pmlm_error *err, int 
     double h_stable;
     char a[32], b[32];
     (void)t;
-    h_stable = pmlm_output(comp, VR_h_stable - VR_v);
-    if (comp->out_error) {
-        *retry = comp->out_retry;
-        return pmlm_fail(err, PMLM_PARAMETER_ERROR, "the outputs cannot be computed: %s",
-                         comp->out_error);
-    }
+    if (pmlm_step_output(comp, VR_h_stable - VR_v, &h_stable, err, retry) != PMLM_OK)
+        return err->status;
     if (h > h_stable) {
         if (!comp->flag) {
             comp->flag = 1;
@@ -130,4 +127,13 @@ pmlm_status model_step(Instance *comp, double t, double h, pmlm_error *err, int 
     } else
         comp->flag = 0;
     return PMLM_OK;
+}
+
+int model_next_event(Instance *comp, const void *po, double t, double *next)
+{
+    (void)comp;
+    (void)po;
+    (void)t;
+    (void)next;
+    return 0;
 }
