@@ -9,7 +9,9 @@ with the value, the limit and the time it refers to.
 
 Without ``--pmlm-scenarios`` the plugin does nothing. Without test paths on the command
 line only the scenarios are collected (not the project's ``testpaths``).
-``--pmlm-fmu-dir DIR`` takes the FMUs from DIR (built there if missing or stale).
+``--pmlm-fmu-dir DIR`` takes the FMUs from DIR (built there if missing or stale);
+``--pmlm-fmus native`` runs every scenario on the compiled FMUs (``python``: on the Python
+FMUs; default: each scenario's ``[experiment] fmus``, else python).
 
 Loaded by the ``pytest11`` entry point, or explicitly: ``pytest -p pmlm_model.pytest_plugin``.
 """
@@ -22,6 +24,8 @@ from typing import Any
 
 import pytest
 
+from .fmus.kinds import FMU_KINDS
+
 __all__ = ["CheckItem", "ScenarioFile", "expected_checks"]
 
 
@@ -32,6 +36,9 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     group.addoption("--pmlm-fmu-dir", default=None, metavar="DIR",
                     help="take the FMUs from DIR (built there if missing; default: the "
                          "per-user cache)")
+    group.addoption("--pmlm-fmus", default=None, choices=FMU_KINDS,
+                    help="the kind of FMUs every scenario runs on (default: its "
+                         "[experiment] fmus, else python)")
 
 
 def _scenario_paths(config: pytest.Config) -> tuple[set[Path], list[Path]]:
@@ -107,6 +114,9 @@ class ScenarioFile(pytest.File):
 
         try:
             self.scenario = load_scenario(self.path)
+            kind = self.config.getoption("pmlm_fmus")
+            if kind is not None:
+                self.scenario = self.scenario.with_overrides(fmus=kind)
             check_experiment(self.scenario.experiment, self.scenario.source,
                              self.scenario.columns, len(self.scenario.fmus))
         except ScenarioError as exc:
@@ -124,9 +134,9 @@ class ScenarioFile(pytest.File):
             try:
                 fmus = None
                 if fmu_dir:
-                    from .fmus.builder import ensure_fmus
+                    from .fmus.kinds import ensure_kind
 
-                    fmus = ensure_fmus(fmu_dir)
+                    fmus = ensure_kind(self.scenario.experiment.fmus, fmu_dir)
                 self._outcome = ("ok", run_checked(self.scenario, fmus, progress=False))
             except Exception as exc:  # noqa: BLE001 - reported by each item
                 self._outcome = ("error", exc)
@@ -183,7 +193,8 @@ class CheckItem(pytest.Item):
             raise FailedCheckError(f"check {self.name} was not evaluated (run: "
                               f"{result.error or 'completed'})")
         self.user_properties += [("value", _number(check.value)),
-                                 ("limit", _number(check.limit))]
+                                 ("limit", _number(check.limit)),
+                                 ("fmus", result.extra.get("fmus", ""))]
         if check.passed is None:  # the run stopped first; its "completed" check fails
             pytest.skip(f"{result.scenario.name}: check {check.name} not evaluated: the run "
                         f"stopped at t = {result.t_end:.6g} s ({result.error})")

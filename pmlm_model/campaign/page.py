@@ -151,9 +151,11 @@ def host_throughput(n: int = 10_000_000) -> dict[str, Any]:
 
 
 def collect(docs: Path, work: Path, samples: dict[str, int], workers: int = 2,
-            scheduler: str | None = None, fmu_dir: str | None = None, progress: bool = False,
+            scheduler: str | None = None, fmus: dict[str, Path] | None = None,
+            progress: bool = False,
             log: Any = print) -> dict[str, Any]:
-    """Run everything the page shows; figures go to docs/figures/. Returns the data.
+    """Run everything the page shows on ``fmus`` (name -> path; default: the Python FMUs
+    of the user cache); figures go to docs/figures/. Returns the data.
     The campaigns' folders ``work/TAG`` are claimed before anything runs (output_folder.py)."""
     from ..cosim.output.output_folder import OutputFolder
 
@@ -162,7 +164,7 @@ def collect(docs: Path, work: Path, samples: dict[str, int], workers: int = 2,
         for tag in PAIRS:
             if samples.get(tag, 0) >= 1:
                 folders[tag] = OutputFolder(work / tag, "--work").claim()
-        return _collect(docs, work, samples, workers, scheduler, fmu_dir, progress, log,
+        return _collect(docs, work, samples, workers, scheduler, fmus, progress, log,
                         folders)
     finally:
         for f in folders.values():
@@ -170,7 +172,7 @@ def collect(docs: Path, work: Path, samples: dict[str, int], workers: int = 2,
 
 
 def _collect(docs: Path, work: Path, samples: dict[str, int], workers: int,
-             scheduler: str | None, fmu_dir: str | None, progress: bool, log: Any,
+             scheduler: str | None, fmus: dict[str, Path] | None, progress: bool, log: Any,
              folders: dict[str, Any]) -> dict[str, Any]:
     from .. import __version__
     from ..core import ControllerParams, Trajectory
@@ -187,7 +189,7 @@ def _collect(docs: Path, work: Path, samples: dict[str, int], workers: int,
     load0 = os.getloadavg()[0]
     host = host_throughput()
     log(f"host: {host}")
-    fmus = ensure_fmus(fmu_dir)
+    fmus = fmus if fmus is not None else ensure_fmus()
     figs = docs / "figures"
     figs.mkdir(parents=True, exist_ok=True)
     work.mkdir(parents=True, exist_ok=True)

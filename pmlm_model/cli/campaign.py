@@ -27,10 +27,13 @@ def _overridden(sc, args: argparse.Namespace):
     return overridden(sc, args)
 
 
-def _fmus(args: argparse.Namespace) -> dict[str, Path]:
-    from ..fmus.builder import ensure_fmus
-
-    return fmu_paths(args) or ensure_fmus()
+def _fmus(args: argparse.Namespace, sc, vs=None) -> dict[str, Path]:
+    """The FMUs of the campaign's kind (SCENARIO's and a versus scenario's, one kind)."""
+    if vs is not None and vs.experiment.fmus != sc.experiment.fmus:
+        raise OptionError("--fmus", f"one kind of FMUs for {sc.name} and its versus "
+                          f"scenario {vs.name} (give --fmus)",
+                          f"{sc.experiment.fmus} and {vs.experiment.fmus}")
+    return fmu_paths(args, sc.experiment.fmus)
 
 
 def _show_progress(args: argparse.Namespace) -> bool:
@@ -95,7 +98,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         if args.replay is None:  # claimed before anything runs (a replay: its own)
             folder = OutputFolder(out, "--resume" if args.resume is not None else "--out",
                                   args.force).claim()
-        fmus = _fmus(args)
+        fmus = _fmus(args, sc, vs)
         digests = _digests(sc, spec, fmus)
         if record is not None:
             _check_record(record, digests, n, path, out)
@@ -122,8 +125,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
 
     invocation = {"scenario": str(Path(path).resolve()), "set": list(args.set),
                   "step": args.step, "stop": args.stop, "algorithm": args.algorithm,
-                  "max_steps": args.max_steps, "max_memory": args.max_memory, "seed": seed,
-                  "samples": n, **digests}
+                  "max_steps": args.max_steps, "max_memory": args.max_memory,
+                  "fmus": args.fmus, "seed": seed, "samples": n, **digests}
     try:
         summ = run_campaign(sc, spec, n, seed, fmus, folder, args.workers, args.scheduler,
                             _show_progress(args), plots=not args.no_plots,
@@ -152,7 +155,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
 
 #: The options that define a campaign's samples besides SCENARIO, --set and --seed:
 #: --resume takes them from the folder's record (given, they must equal it).
-SAMPLE_OPTIONS = ("step", "stop", "algorithm", "max_steps")
+SAMPLE_OPTIONS = ("step", "stop", "algorithm", "max_steps", "fmus")
 
 
 def _resume_args(args: argparse.Namespace) -> dict:
@@ -375,7 +378,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         _check_workers(args)
         out = Path(args.out) if args.out else Path("results") / f"{file_name(sc.name)}-sweep"
         folder = OutputFolder(out, "--out", args.force).claim()  # before anything runs
-        fmus = _fmus(args)
+        fmus = _fmus(args, sc)
     except ScenarioError as exc:
         return bad_input(exc)
     from ..campaign.tasks import ClusterError
@@ -433,12 +436,12 @@ def _cmd_campaign_report(args: argparse.Namespace) -> int:
                 raise OptionError(opt, "an integer >= 0", n)
         writable_dir(docs, "--docs")
         writable_dir(Path(args.work), "--work")
-        fmu_dir = str(Path(args.fmu_dir)) if args.fmu_dir else None
+        fmus = fmu_paths(args)
     except ScenarioError as exc:
         return bad_input(exc)
     samples = {tag: args.samples if tag in MAIN else args.other_samples for tag in PAIRS}
     md = write_page(docs, Path(args.work), samples=samples, workers=args.workers,
-                    scheduler=args.scheduler, fmu_dir=fmu_dir, progress=_show_progress(args))
+                    scheduler=args.scheduler, fmus=fmus, progress=_show_progress(args))
     print(f"wrote {md}")
     return EXIT_OK
 

@@ -128,9 +128,9 @@ def overridden(sc: Scenario, args: argparse.Namespace) -> Scenario:
     if args.algorithm is not None:
         check_name("command line", "--algorithm", args.algorithm)
     sc = sc.with_overrides(args.set, args.step, args.stop, args.algorithm, args.max_steps,
-                           getattr(args, "max_memory", None))
+                           getattr(args, "max_memory", None), getattr(args, "fmus", None))
     given = (args.set, args.step, args.stop, args.algorithm, args.max_steps,
-             getattr(args, "max_memory", None))
+             getattr(args, "max_memory", None), getattr(args, "fmus", None))
     src = "command line" if any(v not in (None, []) for v in given) else sc.source
     check_experiment(sc.experiment, src, sc.columns, len(sc.fmus))
     return sc
@@ -227,28 +227,64 @@ def own_file(path: str | Path, option: str, ours: Callable[[Path], bool], what: 
     return p
 
 
-def fmu_paths(args: argparse.Namespace) -> dict[str, Path] | None:
-    """The FMUs of ``--fmu-dir`` (built there if missing), or None for the default."""
-    if not getattr(args, "fmu_dir", None):
-        return None
-    from ..fmus.builder import BuildError, ensure_fmus
+def fmu_paths(args: argparse.Namespace, kind: str | None = None) -> dict[str, Path]:
+    """The FMUs of ``kind`` (default: ``--fmus``, else python) in ``--fmu-dir`` if given,
+    else in the user cache, built where missing or stale (fmus.kinds.ensure_kind).
+    Everything that stops it is an OptionError naming the option: a folder that cannot
+    hold them, a file there that is not ours or of the other kind, no C compiler."""
+    from ..fmus.builder import BuildError
+    from ..fmus.compiled import CompilerMissingError
+    from ..fmus.kinds import DEFAULT_KIND, ensure_kind, kind_of
 
-    too_long = length_problem(args.fmu_dir, extra_path=DEEPEST_FILE)
-    if too_long is not None:
-        raise OptionError("--fmu-dir", too_long)
+    kind = kind or getattr(args, "fmus", None) or DEFAULT_KIND
+    folder = getattr(args, "fmu_dir", None)
+    if folder:
+        too_long = length_problem(folder, extra_path=DEEPEST_FILE)
+        if too_long is not None:
+            raise OptionError("--fmu-dir", too_long)
     try:
-        Path(args.fmu_dir).mkdir(parents=True, exist_ok=True)
-        return ensure_fmus(args.fmu_dir)
+        if folder:
+            Path(folder).mkdir(parents=True, exist_ok=True)
+        paths = ensure_kind(kind, folder)
     except FileExistsError:
         raise OptionError("--fmu-dir", "a folder of buildable FMUs",
-                            f"{args.fmu_dir}, which is not a folder") from None
+                          f"{folder}, which is not a folder") from None
+    except CompilerMissingError as exc:
+        raise OptionError(f"--fmus {kind}", f"a C compiler to build the compiled FMUs "
+                          f"({exc})") from None
     except (BuildError, OSError) as exc:
-        raise OptionError("--fmu-dir", "a folder of buildable FMUs",
-                            str(exc)) from None
+        if not folder:
+            raise
+        raise OptionError("--fmu-dir", f"a folder of buildable {kind} FMUs",
+                          str(exc)) from None
+    if folder and getattr(args, "fmus", None) == "python" and kind_of(paths) != "python":
+        # without --fmus, compiled FMUs found there are run as they are (ensure_fmus)
+        raise OptionError("--fmu-dir", "the Python FMUs --fmus python asks for",
+                          f"{folder}, which holds compiled FMUs (never rebuilt over)")
+    return paths
+
+
+def fmus_of(args: argparse.Namespace, scenarios: Sequence[Scenario]
+            ) -> dict[str, dict[str, Path]]:
+    """The FMUs of each kind the ``scenarios`` run (``experiment.fmus``, ``--fmus``
+    applied), by kind (fmu_paths); one ``--fmu-dir`` holds one kind only."""
+    kinds = sorted({sc.experiment.fmus for sc in scenarios})
+    if getattr(args, "fmu_dir", None) and len(kinds) > 1:
+        raise OptionError("--fmu-dir", "one kind of FMUs for every scenario (give --fmus)",
+                          f"scenarios of the kinds {' and '.join(kinds)}")
+    return {k: fmu_paths(args, k) for k in kinds}
 
 
 def add_fmu_dir(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--fmu-dir", default=None, help="where the FMUs are (built if missing)")
+    """``--fmu-dir DIR`` and ``--fmus python|native`` (fmu_paths reads both)."""
+    from ..fmus.kinds import FMU_KINDS
+
+    p.add_argument("--fmu-dir", default=None,
+                   help="where the FMUs are (those of --fmus built there if missing or stale)")
+    p.add_argument("--fmus", choices=FMU_KINDS, default=None,
+                   help="python: the models in Python (pythonfmu); native: compiled to C, no "
+                        "Python inside (pmlm build --native); the same numbers (default: the "
+                        "scenario's [experiment] fmus, else python)")
 
 
 def add_overrides(p: argparse.ArgumentParser) -> None:

@@ -50,7 +50,7 @@ def _cmd_container(args: argparse.Namespace) -> int:
     try:
         sc = _load_one(args)
         out = _target(args, sc.name)
-        fmus = fmu_paths(args)
+        fmus = fmu_paths(args, sc.experiment.fmus)
     except ScenarioError as exc:
         return bad_input(exc)
     fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".fmu")

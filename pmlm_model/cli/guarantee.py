@@ -47,7 +47,8 @@ def _cmd_guarantee(args: argparse.Namespace) -> int:
                        Path("results") / f"{file_name(sc.name)}-guarantee.json", "--json",
                        _is_guarantee_json, "a guarantee report", args.force)
         if args.cosimulation:
-            result = run_scenario(sc, fmu_paths(args), progress=not args.quiet)
+            result = run_scenario(sc, fmu_paths(args, sc.experiment.fmus),
+                                  progress=not args.quiet)
         else:
             result = run_reference(sc, progress=not args.quiet)
     except ScenarioError as exc:

@@ -32,7 +32,7 @@ def _cmd_export_ssp(args: argparse.Namespace) -> int:
             return bad_input(ValueError(f"{sc.source}: --for {args.importer}: {why}"))
         args.output = own_file(args.output or f"{file_name(sc.name)}.ssp", "--output", is_our_ssp,
                                "an SSP archive", args.force)
-        fmus = fmu_paths(args)
+        fmus = fmu_paths(args, sc.experiment.fmus)
     except ScenarioError as exc:
         return bad_input(exc)
     path = export_ssp(sc, fmus, args.output, unconnected_inputs=not args.connected_inputs_only,
@@ -69,7 +69,8 @@ def _cmd_interop(args: argparse.Namespace) -> int:
         from ..cosim.engine.progress import Ticks
 
         with Ticks(2 + len(args.importers), f"{sc.name}: masters", "run", args.quiet) as tick:
-            series, pairs = interop(sc, fmu_paths(args), args.keep, tick, args.importers)
+            series, pairs = interop(sc, fmu_paths(args, sc.experiment.fmus), args.keep, tick,
+                                    args.importers)
     except (ScenarioError, ValueError) as exc:
         return bad_input(exc)
     print(format_table(sc, series, pairs))

@@ -19,6 +19,7 @@ from .common import (
     claim_folders,
     error,
     fmu_paths,
+    fmus_of,
     load_all,
     load_one,
     out_dir,
@@ -76,8 +77,6 @@ def _run_locked(args: argparse.Namespace, plots: bool, stack: contextlib.ExitSta
     from ..cosim.engine.results import message_lines, verdict_line
     from ..cosim.output.run_files import write_result
     from ..cosim.run.checked_run import run_checked
-    from ..fmus.builder import ensure_fmus
-
     try:
         scenarios = load_all(args)
         twins = _twins(args, scenarios, plots)
@@ -87,7 +86,7 @@ def _run_locked(args: argparse.Namespace, plots: bool, stack: contextlib.ExitSta
         feeds = {id(sc): feed for sc, feed in zip(runs, _input_files(args, runs))}
         folders = claim_folders(stack, [(sc.source, out_dir(args, sc.name, len(runs)))
                                         for sc in runs], "--out", args.force)
-        fmus = fmu_paths(args) or ensure_fmus()
+        fmus = fmus_of(args, runs)
     except ScenarioError as exc:
         return bad_input(exc)
     folder_of = {id(sc): f for sc, f in zip(runs, folders)}
@@ -98,7 +97,8 @@ def _run_locked(args: argparse.Namespace, plots: bool, stack: contextlib.ExitSta
         """Run, write and print one scenario; (its result, an exit code to stop with)."""
         folder = folder_of[id(sc)]
         try:
-            res = run_checked(sc, fmus, progress=not args.quiet, inputs=feeds[id(sc)])
+            res = run_checked(sc, fmus[sc.experiment.fmus], progress=not args.quiet,
+                              inputs=feeds[id(sc)])
         except ScenarioError as exc:
             return None, bad_input(exc)
         try:
@@ -232,7 +232,7 @@ def _compare(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         sc = load_one(args)
         out = Path(args.out) if args.out else out_dir(args, sc.name, 1, "-compare")
         (folder,) = claim_folders(stack, [(sc.source, out)], "--out", args.force)
-        cos, ref = compare(sc, fmu_paths(args), progress=not args.quiet)
+        cos, ref = compare(sc, fmu_paths(args, sc.experiment.fmus), progress=not args.quiet)
     except ScenarioError as exc:
         return bad_input(exc)
     sig = sc.checks.signal

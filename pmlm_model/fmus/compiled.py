@@ -232,9 +232,45 @@ def _build_one(model: str, digest: str, dest: Path, cc: list[str]) -> Path:
         if problems:
             raise builder.BuildError(f"{model}.fmu fails fmpy validation:\n  "
                                      + "\n  ".join(problems))
+        cache.record(path, data)  # its SHA-256 if in the cache, before it is in place
         os.replace(tmp_path, path)
     except OSError as exc:
         raise builder._write_error(path, exc) from exc
     finally:
         tmp_path.unlink(missing_ok=True)
     return path
+
+
+def ensure_native_fmus(dest: str | Path | None = None, fmi: str = "2.0",
+                       interface: str = "cs") -> dict[str, Path]:
+    """All four compiled FMUs in ``dest`` (default: the cache's ``native`` subfolder),
+    building the missing or stale ones (as ``builder.ensure_fmus`` for the Python FMUs).
+
+    Up to date: a readable zip whose GUID is ``native_guid(model)`` of the current sources
+    and, in the cache, this user's file with the SHA-256 recorded at its build
+    (cache.problem); anything else there is rebuilt, with one line on stderr naming why.
+    In a folder given by the user, a file that is not a compiled FMU of this builder (a
+    Python FMU of ours, another tool's file) is never replaced: ForeignFmuError, before
+    anything is built. Raises CompilerMissingError without a C compiler when something
+    must be built. ``fmi``/``interface``: the variant (only FMI 2.0 co-simulation is
+    compiled so far; passed on to build_native_fmus for the others)."""
+    variant = {} if (fmi, interface) == ("2.0", "cs") else {"fmi": fmi, "interface": interface}
+    user_folder = dest is not None
+    dest = cache.trusted_dir(Path(dest) if user_folder else builder.default_dest() / "native")
+    digest, stale = native_stamp(), []
+    for n in NATIVE_MODELS:
+        path = dest / f"{n}.fmu"
+        why = cache.problem(path, builder._guid(digest, n))  # = native_guid(n)
+        if why is None:
+            continue
+        if user_folder and why != "missing" and not is_native(path):
+            builder._refuse_foreign(path)  # another tool's file
+            raise builder.ForeignFmuError(
+                f"{path} is a Python FMU of pmlm-model, not a compiled one; it is never "
+                "rebuilt over: choose another folder for the compiled FMUs")
+        if why != "missing":
+            print(f"pmlm: rebuilding {path}: {why}", file=sys.stderr)
+        stale.append(n)
+    if stale:
+        build_native_fmus(stale, dest if user_folder else None, **variant)
+    return {n: dest / f"{n}.fmu" for n in NATIVE_MODELS}

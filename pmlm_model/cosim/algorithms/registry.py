@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..errors import ScenarioError
-from ..scenario.scenario_file import Experiment
+from ..scenario.scenario_file import DEFAULT_KIND, Experiment
 from .adaptive import AdaptiveStep
 from .fixed_step import FixedStep
 from .implicit import ImplicitStep, TrapezoidalStep
@@ -71,5 +71,9 @@ def check_experiment(ex: Experiment, src: str, columns: int = 2,
     and a number of steps, FMU ``instances`` and a recording (samples x ``columns``) that
     fit (ScenarioError)."""
     algorithm = check_name(src, "experiment.algorithm", ex.algorithm)
+    if algorithm.model_exchange and ex.fmus != DEFAULT_KIND:
+        raise ScenarioError(src, "experiment.fmus", f'"{DEFAULT_KIND}" with the '
+                            f"{ex.algorithm} algorithm (the compiled FMUs are co-simulation "
+                            "only)", ex.fmus)
     ex.check_size(src, algorithm.variable_step, columns, instances)
     return algorithm

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...fmus.kinds import kind_of
 from ..algorithms.model_exchange import run_model_exchange
 from ..algorithms.registry import Algorithm, check_experiment
 from ..engine.coupling import settle
@@ -97,7 +98,9 @@ def run_scenario(
 ) -> RunResult:
     """Run a scenario through the FMUs and evaluate its checks (without the reference).
 
-    Builds the FMUs if needed (``pmlm_model.fmus.builder.ensure_fmus``). An FMU failure
+    Builds the FMUs of the scenario's kind if needed (``experiment.fmus``:
+    ``pmlm_model.fmus.kinds.ensure_kind``); the kind that ran (of ``fmu_paths`` if given)
+    is ``extra["fmus"]`` (summary.json). An FMU failure
     mid-run stops the run; the result keeps the series up to that point and the
     error (instance, call, time, logged text). Raises ScenarioError on a mismatch
     between the scenario and the built FMUs. ``inputs``: FMU inputs driven from a file
@@ -108,9 +111,9 @@ def run_scenario(
     if algorithm.model_exchange:
         return run_model_exchange(sc, fmu_paths, progress)
     if fmu_paths is None:
-        from ...fmus.builder import ensure_fmus
+        from ...fmus.kinds import ensure_kind
 
-        fmu_paths = ensure_fmus()
+        fmu_paths = ensure_kind(ex.fmus)
     runner = algorithm.make()
     system = System(sc, fmu_paths)
     error: RunFailure | None = None
@@ -157,7 +160,8 @@ def run_scenario(
         wall_time_s=wall, algorithm=ex.algorithm, step=ex.step,
         t_end=error.time if error is not None else ex.stop, error=error,
         warnings=messages, extremes=extremes,
-        extra={"gauss_seidel_order": order, "output_interval": grid.interval, **runner.stats},
+        extra={"gauss_seidel_order": order, "output_interval": grid.interval,
+               "fmus": kind_of(fmu_paths), **runner.stats},
     )
     if inputs is not None:
         res.extra["input"] = inputs.coverage(ex.start, ex.stop)

@@ -8,5 +8,6 @@
                        combinations across instances the core cannot run
     memory_budget.py   the memory a run, campaign or sweep will hold, refused before
 
-May import: nothing else of cosim but errors.py (and pmlm_model.core, interfaces).
+May import: nothing else of cosim but errors.py (and pmlm_model.core, interfaces,
+fmus.kinds).
 """

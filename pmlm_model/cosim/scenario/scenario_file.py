@@ -12,6 +12,8 @@ required)::
                     min_step, max_step (s); ``step`` is then the first step tried
                     model-exchange: model_exchange_fmi = "3.0" (default) | "2.0", the FMI
                     version of the Model Exchange FMUs it runs
+                    fmus = "python" (default) | "native": the kind of FMUs run
+                    (pmlm_model.fmus.kinds; ``--fmus`` overrides it)
     [fmus.NAME]     type = "PMLMPlant" | "RobustBoundedController" | "Trajectory" | "Disturbance"
                     parameters = { Kp = 120.0, ... }   (the FMUs' parameter names)
     [[connections]] from = "plant.y", to = "controller.y"
@@ -47,6 +49,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from ...fmus.kinds import DEFAULT_KIND, FMU_KINDS
 from .fmu_types import (
     CONTROLLER,
     DISTURBANCE,
@@ -123,6 +126,9 @@ class Experiment:
     max_memory: float = DEFAULT_MAX_MEMORY
     #: the FMI version of the Model Exchange FMUs of the model-exchange algorithm
     model_exchange_fmi: str = "3.0"
+    #: the kind of FMUs run (fmus.kinds.FMU_KINDS); not in the repr, so a campaign's
+    #: scenario digest is the same for both kinds (its FMUs' SHA-256 tells them apart)
+    fmus: str = field(default=DEFAULT_KIND, repr=False)
 
     @property
     def decimation(self) -> int:
@@ -240,10 +246,13 @@ class Scenario:
         algorithm: str | None = None,
         max_steps: int | None = None,
         max_memory: float | None = None,
+        fmus: str | None = None,
     ) -> Scenario:
         """A copy with command-line overrides applied (validated like the file)."""
         src = COMMAND_LINE
         exp = self.experiment
+        if fmus is not None:
+            exp = replace(exp, fmus=fmu_kind(src, "--fmus", fmus))
         if max_steps is not None:
             exp = replace(exp, max_steps=integer(src, "--max-steps", max_steps, 1))
         if max_memory is not None:
@@ -403,6 +412,15 @@ def _parse_meta(src: str, data: dict[str, Any]) -> dict[str, str]:
     return meta
 
 
+def fmu_kind(src: str, key: str, value: Any) -> str:
+    """A kind of FMUs (fmus.kinds.FMU_KINDS), else ScenarioError naming ``key``."""
+    kind = string(src, key, value)
+    if kind not in FMU_KINDS:
+        raise ScenarioError(src, key, " or ".join(f'"{k}"' for k in FMU_KINDS), kind,
+                            choices=FMU_KINDS)
+    return kind
+
+
 def _parse_experiment(src: str, data: dict[str, Any]) -> Experiment:
     """[experiment]: start, stop, step, algorithm, output_interval, step control."""
     if "experiment" not in data:
@@ -410,7 +428,7 @@ def _parse_experiment(src: str, data: dict[str, Any]) -> Experiment:
     ex = table(src, "experiment", data["experiment"])
     only(src, "experiment", ex, ("start", "stop", "step", "algorithm", "output_interval",
                                   "tolerance", "abs_tolerance", "min_step", "max_step",
-                                  "max_steps", "max_memory", "model_exchange_fmi"))
+                                  "max_steps", "max_memory", "model_exchange_fmi", "fmus"))
     for k in ("stop", "step"):
         if k not in ex:
             raise ScenarioError(src, f"experiment.{k}", "a number (required)")
@@ -436,6 +454,8 @@ def _parse_experiment(src: str, data: dict[str, Any]) -> Experiment:
         if fmi not in ("2.0", "3.0"):
             raise ScenarioError(src, "experiment.model_exchange_fmi", '"2.0" or "3.0"', fmi)
         control["model_exchange_fmi"] = fmi
+    if "fmus" in ex:
+        control["fmus"] = fmu_kind(src, "experiment.fmus", ex["fmus"])
     experiment = Experiment(start, stop, step, algorithm, out_iv, **control)
     if not experiment.min_step <= experiment.max_step:
         raise ScenarioError(src, "experiment.min_step",
