@@ -230,8 +230,9 @@ def own_file(path: str | Path, option: str, ours: Callable[[Path], bool], what: 
 def fmu_paths(args: argparse.Namespace, kind: str | None = None) -> dict[str, Path]:
     """The FMUs of ``kind`` (default: ``--fmus``, else python) in ``--fmu-dir`` if given,
     else in the user cache, built where missing or stale (fmus.kinds.ensure_kind).
-    Everything that stops it is an OptionError naming the option: a folder that cannot
-    hold them, a file there that is not ours or of the other kind, no C compiler."""
+    OptionError naming the option for a folder that cannot hold them, a file there that is
+    not ours or of the other kind, and no C compiler; a failing build in the cache
+    propagates (BuildError: exit 1)."""
     from ..fmus.builder import BuildError
     from ..fmus.compiled import CompilerMissingError
     from ..fmus.kinds import DEFAULT_KIND, ensure_kind, kind_of
