@@ -131,11 +131,16 @@ def test_paper_scenarios_native_byte_identical(cache, tmp_path, scenario):
     assert out["native"][1]["fmus"] == "native"
 
 
-def test_fmu_dir_holds_the_kind_asked_for(cache, fmus, tmp_path):
-    """--fmus native --fmu-dir DIR builds the compiled FMUs there; a folder of the other
-    kind is refused (exit 2, nothing replaced); without --fmus, compiled FMUs there run
-    as they are."""
+def test_fmu_dir_holds_the_kind_asked_for(cache, fmus, tmp_path, monkeypatch):
+    """--fmus native --fmu-dir DIR builds the missing compiled FMUs there; a folder of the
+    other kind is refused (exit 2, nothing replaced); without --fmus, compiled FMUs there
+    run as they are."""
+    monkeypatch.setenv("PMLM_CACHE_DIR", str(cache))
     native_dir = tmp_path / "native"
+    native_dir.mkdir()
+    for n, p in compiled.ensure_native_fmus().items():
+        if n != "Trajectory":  # that one is built there
+            shutil.copy(p, native_dir)
     run = _pmlm(cache, "run", QUICK, "--fmus", "native", "--fmu-dir", native_dir,
                 "--no-plots", "--out", tmp_path / "a")
     assert run.returncode == 0, run.stderr
@@ -170,8 +175,8 @@ def _campaign_rows(folder: Path) -> list[dict[str, str]]:
 
 def test_campaign_native_rows_equal_python(cache, tmp_path):
     """A campaign of three samples on one Dask worker (the compiled FMUs sent as the
-    bundle): the Python FMUs' rows; campaign.json records the kind; --resume refuses
-    another kind."""
+    bundle): the rows of the Python FMUs' in-process run; campaign.json records the kind;
+    --resume refuses another kind."""
     base = (REPO / "scenarios" / "paper_exp_sine_constrained.toml").read_text()
     sc = tmp_path / "small.toml"
     sc.write_text(base[: base.index("[campaign]")] + """
@@ -187,18 +192,34 @@ initial_state = "reference"
 "plant.fs" = { percent = 20 }
 """, encoding="utf-8")
     outs = {}
-    for kind in FMU_KINDS:
+    for kind, workers in zip(FMU_KINDS, ("0", "1")):  # python in-process, native on Dask
         outs[kind] = tmp_path / kind
-        run = _pmlm(cache, "campaign", sc, "--fmus", kind, "--workers", "1", "--no-plots",
-                    "--quiet", "--out", outs[kind])
+        run = _pmlm(cache, "campaign", sc, "--fmus", kind, "--workers", workers,
+                    "--no-plots", "--quiet", "--out", outs[kind])
         assert run.returncode == 0, run.stderr
     rows = {k: _campaign_rows(v) for k, v in outs.items()}
     assert len(rows["native"]) == 3 and rows["native"] == rows["python"]
-    record = json.loads((outs["native"] / "campaign.json").read_text(encoding="utf-8"))
-    assert json.dumps(record).count('"fmus": "native"') >= 1
+    for kind, folder in outs.items():
+        record = json.loads((folder / "campaign.json").read_text(encoding="utf-8"))
+        assert record["fmus"] == record["invocation"]["fmus"] == kind
     run = _pmlm(cache, "campaign", "--resume", outs["native"], "--fmus", "python")
     assert run.returncode == 2 and "--fmus python" in run.stderr, run.stderr
     assert "Traceback" not in run.stderr
+
+
+def test_guarantee_and_sweep_record_the_kind(cache, tmp_path):
+    """guarantee --cosimulation's JSON and sweep.json say which FMUs ran."""
+    report = tmp_path / "g.json"
+    run = _pmlm(cache, "guarantee", "quickstart", "--cosimulation", "--fmus", "native",
+                "--json", report, "--quiet")
+    assert run.returncode in (0, 1) and "Traceback" not in run.stderr, run.stderr
+    assert json.loads(report.read_text(encoding="utf-8"))["fmus"] == "native"
+    run = _pmlm(cache, "sweep", "quickstart", "--param", "controller.gamma=0.3,3", "--stop",
+                "0.05", "--fmus", "native", "--workers", "0", "--no-plots", "--quiet",
+                "--out", tmp_path / "sweep")
+    assert run.returncode == 0, run.stderr
+    data = json.loads((tmp_path / "sweep" / "sweep.json").read_text(encoding="utf-8"))
+    assert data["fmus"] == "native" and len(data["points"]) == 2
 
 
 def test_crosscheck_and_verify_native(cache, tmp_path):

@@ -19,6 +19,7 @@ from ..cosim.scenario.bounded_read import read_text
 from ..cosim.scenario.load_checks import CombinationError
 from ..cosim.scenario.memory_budget import check_rows
 from ..cosim.scenario.scenario_file import Scenario
+from ..fmus.kinds import kind_of
 from .campaign_files import _json, campaign_summary, plot_campaign, plot_sweep, write_table
 from .journal import SampleJournal
 from .spec import (
@@ -169,7 +170,7 @@ def run_drawn(sc: Scenario, spec: CampaignSpec, drawn: Iterable, seed: int,
     rows = journal.sorted_rows()
     params = [k for k in journal.header if k not in RESULT_KEYS and k != "sample"]
     summ = campaign_summary(sc, spec, rows, params, seed, workers, scheduler, wall)
-    summ.update(samples_requested=total, interrupted=not complete, **base)
+    summ.update(samples_requested=total, interrupted=not complete, fmus=kind_of(fmus), **base)
     if lost is not None:
         summ["stopped_by"], lost.finished = str(lost), len(rows)
     write_json(out / "campaign.json", summ)
@@ -239,12 +240,14 @@ def _sweep(sc: Scenario, grid: dict[str, list[float]], points: list[dict[str, fl
     rows = [{**p, **r} for p, r in zip(points, rows_out) if r is not None]
     interrupted = len(rows) < len(points)
     with folder.write() as out:
-        return _write_sweep(sc, grid, settle, rows, points, interrupted, wall, plots, out)
+        return _write_sweep(sc, grid, settle, rows, points, interrupted, wall, plots, out,
+                            kind_of(fmus))
 
 
 def _write_sweep(sc: Scenario, grid: dict[str, list[float]], settle: float | None,
                  rows: list[dict[str, Any]], points: list[dict[str, float]],
-                 interrupted: bool, wall: float, plots: bool, out: Path) -> dict[str, Any]:
+                 interrupted: bool, wall: float, plots: bool, out: Path,
+                 fmus: str) -> dict[str, Any]:
     write_table(out / "sweep.csv", rows)
     ex = sc.experiment
     data = _json({
@@ -252,6 +255,7 @@ def _write_sweep(sc: Scenario, grid: dict[str, list[float]], settle: float | Non
         "final_window_start": ultimate_window_start(sc, settle),
         "experiment": {"start": ex.start, "stop": ex.stop, "step": ex.step,
                        "algorithm": ex.algorithm},
+        "fmus": fmus,
         "points": rows, "points_requested": len(points), "interrupted": interrupted,
         "wall_time_s": wall})
     write_json(out / "sweep.json", data)

@@ -54,6 +54,8 @@ def _cmd_guarantee(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         return bad_input(exc)
     table, data = guarantee_report(sc, result)
+    if args.cosimulation:  # which FMUs the measured error ran on
+        data["fmus"] = result.extra["fmus"]
     print(table, end="" if table.endswith("\n") else "\n")
     try:
         replace_file(out, (json.dumps(data, indent=2, allow_nan=False) + "\n").encode())
