@@ -123,6 +123,22 @@ def test_run_quickstart_native_byte_identical(cache, tmp_path):
     assert summary["fmus"] == "python"
 
 
+def test_one_run_of_two_kinds(cache, tmp_path):
+    """Two scenarios of two kinds in one ``pmlm run``: each on its own kind; one --fmu-dir
+    for both is refused before anything runs."""
+    keyed = _with_key(tmp_path, '"native"')
+    run = _pmlm(cache, "run", QUICK, keyed, "--no-plots", "--out", tmp_path / "both")
+    assert run.returncode == 0, run.stderr
+    kinds = {name: json.loads((tmp_path / "both" / name / "summary.json").read_text(
+        encoding="utf-8"))["fmus"] for name in ("quickstart", "quickstart_native")}
+    assert kinds == {"quickstart": "python", "quickstart_native": "native"}
+    run = _pmlm(cache, "run", QUICK, keyed, "--fmu-dir", tmp_path / "fmus", "--no-plots",
+                "--out", tmp_path / "never")
+    assert run.returncode == 2, run.stderr
+    assert "--fmu-dir: expected one kind of FMUs for every scenario" in run.stderr
+    assert not list((tmp_path / "never").rglob("*.csv")) and not (tmp_path / "fmus").exists()
+
+
 @pytest.mark.parametrize("scenario", ["paper_exp_step_constrained",
                                       "paper_sim_sine_constrained"])
 def test_paper_scenarios_native_byte_identical(cache, tmp_path, scenario):
