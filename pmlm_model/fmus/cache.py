@@ -4,6 +4,9 @@
 
     <cache root>/fmus/<first 16 hex digits of the source digest>/<Name>.fmu
 
+and ``compiled.ensure_native_fmus()`` the ``native/`` subfolder there (the compiled FMUs,
+checked and recorded the same way).
+
 The cache root is ``$PMLM_CACHE_DIR`` if set, else the platform's user cache folder
 (platformdirs): ``$XDG_CACHE_HOME/pmlm-model`` or ``~/.cache/pmlm-model`` on Linux,
 ``%LOCALAPPDATA%\\pmlm-model\\Cache`` on Windows, ``~/Library/Caches/pmlm-model`` on
