@@ -449,10 +449,10 @@ def _run(*args):
 
 @pytest.mark.parametrize("fmi", ["3.0", "2.0"])
 def test_master_model_exchange_byte_identical(variant_fmus, tmp_path, fmi):
-    """``pmlm run paper_sim_sine_constrained --algorithm model-exchange`` (FMI 3.0, and
-    with ``[experiment] model_exchange_fmi = "2.0"``) on the compiled Model Exchange FMUs
-    (--fmu-dir) gives the Python Model Exchange FMUs' (the cache's) timeseries.csv, byte
-    for byte."""
+    """``pmlm run paper_sim_sine_constrained --algorithm model-exchange`` (FMI 3.0 with
+    --fmu-dir, and with ``[experiment] model_exchange_fmi = "2.0"`` and --fmus native) on
+    the compiled Model Exchange FMUs gives the Python Model Exchange FMUs' (the cache's)
+    timeseries.csv, byte for byte."""
     scenario = REPO / "scenarios" / "paper_sim_sine_constrained.toml"
     if fmi == "2.0":
         text = scenario.read_text(encoding="utf-8")
@@ -462,12 +462,15 @@ def test_master_model_exchange_byte_identical(variant_fmus, tmp_path, fmi):
                                          '[experiment]\nmodel_exchange_fmi = "2.0"\n'),
                             encoding="utf-8")
     native_dir = next(iter(variant_fmus(fmi, "me").values()))[0].parent
+    native = ("--fmu-dir", native_dir) if fmi == "3.0" else ("--fmus", "native")
     out = {}
-    for kind, extra in (("native", ("--fmu-dir", native_dir)), ("python", ())):
+    for kind, extra in (("native", native), ("python", ())):
         run = _run("run", scenario, "--algorithm", "model-exchange", *extra, "--no-plots",
                    "--out", tmp_path / kind)
         assert run.returncode == 0, run.stderr
-        used = json.loads((tmp_path / kind / "summary.json").read_text())["fmus"]
+        summary = json.loads((tmp_path / kind / "summary.json").read_text())
+        assert summary["fmus"] == kind
+        used = summary["fmu_files"]
         assert all(compiled.is_native(Path(p)) == (kind == "native") for p in used.values())
         out[kind] = (tmp_path / kind / "timeseries.csv").read_bytes()
     assert out["native"] == out["python"]

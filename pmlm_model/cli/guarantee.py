@@ -47,12 +47,15 @@ def _cmd_guarantee(args: argparse.Namespace) -> int:
                        Path("results") / f"{file_name(sc.name)}-guarantee.json", "--json",
                        _is_guarantee_json, "a guarantee report", args.force)
         if args.cosimulation:
-            result = run_scenario(sc, fmu_paths(args), progress=not args.quiet)
+            result = run_scenario(sc, fmu_paths(args, sc.experiment.fmus),
+                                  progress=not args.quiet)
         else:
             result = run_reference(sc, progress=not args.quiet)
     except ScenarioError as exc:
         return bad_input(exc)
     table, data = guarantee_report(sc, result)
+    if args.cosimulation:  # which FMUs the measured error ran on
+        data["fmus"] = result.extra["fmus"]
     print(table, end="" if table.endswith("\n") else "\n")
     try:
         replace_file(out, (json.dumps(data, indent=2, allow_nan=False) + "\n").encode())

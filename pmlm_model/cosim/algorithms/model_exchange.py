@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
+from ...fmus.kinds import ensure_kind, kind_of
 from ..engine.plan import gauss_seidel_order, output_grid
 from ..engine.results import RunResult, evaluate
 from ..engine.system import check_names
@@ -44,11 +45,11 @@ ATOL = 1e-12
 METHOD = "Radau"
 
 
-def model_exchange_fmus(fmu_paths: dict[str, Path] | None,
-                        fmi: str = "3.0") -> dict[str, Path]:
+def model_exchange_fmus(fmu_paths: dict[str, Path] | None, fmi: str = "3.0",
+                        kind: str = "python") -> dict[str, Path]:
     """The Model Exchange FMUs to run: ``fmu_paths`` if they are ones (of either FMI
-    version), else the current build of FMI version ``fmi`` in the user cache
-    (pmlm_model.fmus.builder, built if needed)."""
+    version), else the current build of FMI version ``fmi`` and of ``kind`` (python,
+    native) in the user cache (pmlm_model.fmus.kinds.ensure_kind, built if needed)."""
     if fmu_paths:
         try:
             mds = [read_model_description(str(p)) for p in fmu_paths.values()]
@@ -57,9 +58,7 @@ def model_exchange_fmus(fmu_paths: dict[str, Path] | None,
         if mds and all(md.fmiVersion in ME_INSTANCES and md.modelExchange is not None
                        for md in mds):
             return dict(fmu_paths)
-    from ...fmus.builder import ensure_fmus
-
-    return ensure_fmus(fmi=fmi, interface="me")
+    return ensure_kind(kind, fmi=fmi, interface="me")
 
 
 class _Port:
@@ -214,7 +213,7 @@ def run_model_exchange(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
     from scipy.integrate import solve_ivp  # here: a co-simulation run needs no scipy
 
     ex = sc.experiment
-    paths = model_exchange_fmus(fmu_paths, ex.model_exchange_fmi)
+    paths = model_exchange_fmus(fmu_paths, ex.model_exchange_fmi, ex.fmus)
     grid = output_grid(ex, True)
     t_out = ex.start + grid.interval * np.arange(grid.points + 1)
     t_out[-1] = ex.stop
@@ -279,6 +278,6 @@ def run_model_exchange(sc: Scenario, fmu_paths: dict[str, Path] | None = None,
         extra={"gauss_seidel_order": [p.name for p in getattr(run, "order", [])],
                "output_interval": grid.interval, "solver": METHOD, "rtol": RTOL,
                "atol_per_nominal": ATOL, "nfev": run.nfev,
-               "fmus": {n: str(p) for n, p in paths.items()}},
+               "fmus": kind_of(paths), "fmu_files": {n: str(p) for n, p in paths.items()}},
     )
     return evaluate(res)
