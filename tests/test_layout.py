@@ -118,7 +118,7 @@ def test_the_graph_sees_every_kind_of_import() -> None:
     g = _graph()
     cosim = "pmlm_model.cosim"
     assert f"{cosim}.scenario.scenario_file" in g[f"{cosim}.engine.plan"]  # module level
-    assert "pmlm_model.fmus.builder" in g[f"{cosim}.algorithms.model_exchange"]  # in a function
+    assert "pmlm_model.interfaces" in g[f"{cosim}.engine.inputs"]  # in a function
     assert "pmlm_model.cosim.engine.results" in g["pmlm_model.cosim.output.plots"]  # TYPE_CHECKING
     assert "pmlm_model.cosim" in g["pmlm_model.cli.run"]  # the package above what it imports
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == [["a", "b", "c"]]

@@ -202,6 +202,8 @@ def _model_description(model: str, guid: str, sources: list[str], info: dict, fm
         files = ET.SubElement(node, "SourceFiles")
         for name in sources:
             ET.SubElement(files, "File", {"name": name})
+    # no Python inside: the tool is the project's builder alone (its tag: ours)
+    root.set("generationTool", f"{builder.GENERATION_TOOL_TAG} (compiled, {NATIVE_FORMAT})")
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
 
