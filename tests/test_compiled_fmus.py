@@ -116,6 +116,9 @@ def test_validate_and_layout(fmus):
         assert f'<File name="{compiled.model_file(model)}"' in md
         assert {"sources/config.h", "sources/fmi2Functions.c", "sources/trajectory.c"} <= names
         assert not any(n.startswith("resources/") for n in names)  # no Python inside
+        win64 = {compiled.WIN64.binary(model)} if compiled.compiler(compiled.WIN64) else set()
+        assert {n for n in names if n.startswith("binaries/")} == {
+            compiled.LINUX64.binary(model), *win64}
         with zipfile.ZipFile(python) as zf:
             assert _guid(zf.read("modelDescription.xml").decode()) != _guid(md)
         lib = native.parent / f"{model}.so"
@@ -359,6 +362,28 @@ def test_cli_build_native(tmp_path):
     run = _run("build", "--native", "Disturbance", "--dest", tmp_path)
     assert run.returncode == 2 and "Traceback" not in run.stderr, run.stderr
     assert (tmp_path / "Disturbance.fmu").read_text() == "not mine"
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
+def test_cli_build_native_without_zig_is_linux64_only(tmp_path):
+    """With CC=gcc and no ziglang package the FMU carries binaries/linux64 only, passes
+    fmpy validate, and pmlm build --native says which binary it lacks and why."""
+    from fmpy.validation import validate_fmu
+
+    hide_zig = ("import runpy, sys; sys.modules['ziglang'] = None; sys.argv[0] = 'pmlm'; "
+                "runpy.run_module('pmlm_model.cli', run_name='__main__')")
+    run = subprocess.run([sys.executable, "-c", hide_zig, "build", "--native", "Trajectory",
+                          "--dest", str(tmp_path)], capture_output=True, text=True, cwd=REPO,
+                         timeout=300, env={**os.environ, "CC": "gcc"})
+    assert run.returncode == 0, run.stderr
+    assert run.stderr.strip() == (
+        "pmlm: note: no binaries/win64 in these FMUs: that binary is built with zig cc "
+        "-target x86_64-windows-gnu (pip install ziglang)")
+    fmu = tmp_path / "Trajectory.fmu"
+    with zipfile.ZipFile(fmu) as zf:
+        assert [n for n in zf.namelist() if n.startswith("binaries/")] == [
+            "binaries/linux64/Trajectory.so"]
+    assert validate_fmu(str(fmu)) == []
 
 
 def test_quickstart_through_the_master_byte_identical(fmus, tmp_path):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..cosim.errors import OptionError, ScenarioError
-from .common import EXIT_FAIL, EXIT_OK, bad_input, error, writable_dir
+from .common import EXIT_FAIL, EXIT_OK, bad_input, error, to_stderr, writable_dir
 
 #: --fmi's values -> the builder's FMI versions
 _FMI = {"2": "2.0", "3": "3.0"}
@@ -47,7 +47,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
 def _build_native(args: argparse.Namespace) -> int:
     """The compiled FMI 2.0 co-simulation FMUs (no Python inside; pmlm_model.fmus.compiled)."""
     from ..fmus.builder import BuildError, ForeignFmuError
-    from ..fmus.compiled import build_native_fmus
+    from ..fmus.compiled import build_native_fmus, missing_platforms
 
     for flag, given in ((f"--fmi {args.fmi}", args.fmi != "2"),
                         (f"--interface {args.interface}", args.interface != "cs"),
@@ -65,6 +65,9 @@ def _build_native(args: argparse.Namespace) -> int:
         return EXIT_FAIL
     for p in paths:
         print(p)
+    for platform in missing_platforms():
+        to_stderr(f"pmlm: note: no binaries/{platform.fmi2} in these FMUs: that binary is "
+                  f"built with zig cc -target {platform.zig_target} (pip install ziglang)")
     return EXIT_OK
 
 
@@ -87,7 +90,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "Exchange (the importing tool's solver integrates the plant; "
                         "OpenModelica, Dymola, Simulink)")
     p.add_argument("--native", action="store_true",
-                   help="compiled FMI 2.0 co-simulation FMUs that need no Python (built with "
-                        "$CC, zig or cc; sources/ inside); default folder: the cache's "
-                        "native/; run them with pmlm run --fmu-dir DEST")
+                   help="compiled FMI 2.0 co-simulation FMUs that need no Python (linux64 "
+                        "built with $CC, zig or cc, win64 with zig; sources/ inside); default "
+                        "folder: the cache's native/; run them with pmlm run --fmu-dir DEST")
     p.set_defaults(func=_cmd_build)

@@ -5,12 +5,14 @@ state, the refusals of the Python FMUs with their messages), one model file
 ``csrc/<model>_fmu.c`` that calls the C twins of the core (pmlm_model/core/c) where the
 Python slave calls the core, and a ``config.h`` generated here from the model's interface
 table (value references, names, types, start values, min/max; as the Reference-FMUs'
-config.h). It is compiled (``compiler()``: $CC, else zig cc for glibc 2.17 from the ziglang
-package, else cc) with the twins' flags (no FMA contraction, no fast math) into
-``binaries/linux64/<model>.so``; the FMU carries
-every C file under ``sources/`` (listed in ``<SourceFiles>``) so an importer can compile
-it for another platform. The modelDescription.xml is the Python FMU's (same variables,
-units, structure) with needsExecutionTool="false" and its own GUID.
+config.h). It is compiled with the twins' flags (no FMA contraction, no fast math) once
+for each platform of ``PLATFORMS`` that has a compiler (``compiler(platform)``):
+``binaries/linux64/<model>.so`` ($CC, else zig cc for glibc 2.17 from the ziglang package,
+else cc) and ``binaries/win64/<model>.dll`` (zig cc for x86_64-windows-gnu only; without
+the ziglang package the FMU is linux64 only, and ``pmlm build --native`` says so). The FMU
+carries every C file under ``sources/`` (listed in ``<SourceFiles>``) so an importer can
+compile it for another platform. The modelDescription.xml is the Python FMU's (same
+variables, units, structure) with needsExecutionTool="false" and its own GUID.
 
 """
 
@@ -24,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from pathlib import Path
 
 from ..core import c as twins
@@ -117,34 +120,80 @@ def native_stamp() -> str:
     return h.hexdigest()
 
 
-#: zig's target for linux64: glibc 2.17, so the binary loads on any glibc >= 2.17.
-ZIG_TARGET = "x86_64-linux-gnu.2.17"
+@dataclass(frozen=True)
+class Platform:
+    """A platform a compiled FMU carries a binary for."""
+
+    #: the folder under binaries/ in an FMI 2.0 FMU (FMI 2.0 section 2.3)
+    fmi2: str
+    #: the folder under binaries/ in an FMI 3.0 FMU (its platform tuple, FMI 3.0 2.5.1.1)
+    fmi3: str
+    #: zig cc -target
+    zig_target: str
+    #: the binary's file name ending
+    suffix: str
+    #: link flags of this platform (after the twins' CFLAGS)
+    flags: tuple[str, ...]
+
+    def binary(self, model: str, fmi: str = "2.0") -> str:
+        """The binary's name inside an FMU of standard ``fmi``."""
+        folder = self.fmi2 if fmi.startswith("2") else self.fmi3
+        return f"binaries/{folder}/{model}{self.suffix}"
 
 
-def compiler() -> list[str] | None:
-    """The C compiler command used: $CC if set; else ``zig cc -target ZIG_TARGET`` from the
-    ziglang package if it is installed; else cc, else gcc (None if there is none)."""
+#: linux64: glibc 2.17 under zig, so the binary loads on any glibc >= 2.17; no build id.
+LINUX64 = Platform("linux64", "x86_64-linux", "x86_64-linux-gnu.2.17", ".so",
+                   ("-Wl,--build-id=none", "-fPIC"))
+#: win64: MinGW-w64 against the Universal CRT (only Windows system DLLs, no Visual C++
+#: runtime; docs/fmus.md lists the imports); lld writes a content hash, not a date.
+WIN64 = Platform("win64", "x86_64-windows", "x86_64-windows-gnu", ".dll", ())
+#: Every platform a compiled FMU may carry, linux64 first (it is required).
+PLATFORMS = (LINUX64, WIN64)
+#: zig's target for linux64.
+ZIG_TARGET = LINUX64.zig_target
+
+
+def _zig(platform: Platform) -> list[str] | None:
+    if importlib.util.find_spec("ziglang") is None:
+        return None
+    return [sys.executable, "-m", "ziglang", "cc", "-target", platform.zig_target]
+
+
+def compiler(platform: Platform = LINUX64) -> list[str] | None:
+    """The C compiler command for ``platform`` (None if there is none). linux64: $CC if
+    set; else ``zig cc -target`` its target from the ziglang package if it is installed;
+    else cc, else gcc. Any other platform: zig only (a cross compiler with its C
+    libraries)."""
+    if platform != LINUX64:
+        return _zig(platform)
     cc = os.environ.get("CC")
     if cc:
         return [cc] if shutil.which(cc) else None
-    if importlib.util.find_spec("ziglang") is not None:
-        return [sys.executable, "-m", "ziglang", "cc", "-target", ZIG_TARGET]
+    zig = _zig(platform)
+    if zig is not None:
+        return zig
     for cc in ("cc", "gcc"):
         if shutil.which(cc):
             return [cc]
     return None
 
 
-def _compile(src: Path, out: Path, cc: list[str]) -> None:
+def missing_platforms() -> list[Platform]:
+    """The platforms that the compiled FMUs built here carry no binary for (no
+    compiler)."""
+    return [p for p in PLATFORMS if compiler(p) is None]
+
+
+def compile_binary(src: Path, out: Path, cc: list[str], platform: Platform) -> None:
+    """Compile every C file of ``src`` into the shared library ``out`` for ``platform``."""
     # in src/, by relative names: no build path in the binary (a rebuild gives its bytes)
     sources = sorted(p.name for p in src.glob("*.c"))
-    cmd = [*cc, *twins.CFLAGS, "-g0", "-s", "-Wl,--build-id=none", "-fPIC", "-shared",
-           "-fvisibility=hidden", "-I", ".",
-           *sources, "-o", str(out.resolve()), "-lm"]
+    cmd = [*cc, *twins.CFLAGS, "-g0", "-s", *platform.flags, "-shared",
+           "-fvisibility=hidden", "-I", ".", *sources, "-o", str(out.resolve()), "-lm"]
     run = subprocess.run(cmd, capture_output=True, text=True, cwd=src)
     if run.returncode != 0:
-        raise builder.BuildError(f"compiling {out.name} failed ({' '.join(cmd)}):\n"
-                                 f"{run.stderr.strip()}")
+        raise builder.BuildError(f"compiling {out.name} for {platform.fmi2} failed "
+                                 f"({' '.join(cmd)}):\n{run.stderr.strip()}")
 
 
 def _model_description(model: str, guid: str, sources: list[str]) -> bytes:
@@ -177,16 +226,18 @@ is_native = builder.is_compiled
 def build_native_fmus(names: list[str] | None = None, dest: str | Path | None = None
                       ) -> list[Path]:
     """Build the compiled FMUs ``names`` (default: all of ``NATIVE_MODELS``) into ``dest``
-    (default: the cache's ``native`` subfolder); returns their paths. Raises
-    CompilerMissingError without a C compiler, BuildError if a build or fmpy validation fails,
-    ForeignFmuError if a file it would replace is not one this project wrote."""
+    (default: the cache's ``native`` subfolder), each with a binary for every platform
+    that has a compiler (``missing_platforms()`` names the others); returns their paths.
+    Raises CompilerMissingError without a C compiler for linux64, BuildError if a build or
+    fmpy validation fails, ForeignFmuError if a file it would replace is not one this
+    project wrote."""
     names = list(names or NATIVE_MODELS)
     for n in names:
         if n not in NATIVE_MODELS:
             raise builder.BuildError(f"no compiled FMU of {n!r} yet: the compiled models are "
                                      f"{', '.join(NATIVE_MODELS)}")
-    cc = compiler()
-    if cc is None:
+    ccs = {p: cc for p in PLATFORMS if (cc := compiler(p)) is not None}
+    if LINUX64 not in ccs:
         cc_env = os.environ.get("CC")
         raise CompilerMissingError(f"no C compiler found: CC={cc_env!r} is not a command (unset "
                               "it, or name a compiler)" if cc_env else
@@ -201,10 +252,11 @@ def build_native_fmus(names: list[str] | None = None, dest: str | Path | None = 
     cache.trusted_dir(dest)
     dest.mkdir(parents=True, exist_ok=True)
     digest = native_stamp()
-    return [_build_one(n, digest, dest, cc) for n in names]
+    return [_build_one(n, digest, dest, ccs) for n in names]
 
 
-def _build_one(model: str, digest: str, dest: Path, cc: list[str]) -> Path:
+def _build_one(model: str, digest: str, dest: Path, ccs: dict[Platform, list[str]]
+               ) -> Path:
     from fmpy.validation import validate_fmu
 
     guid = builder._guid(digest, model)  # = native_guid(model)
@@ -215,9 +267,11 @@ def _build_one(model: str, digest: str, dest: Path, cc: list[str]) -> Path:
         for p in [*_twin_files(), *_glue_files(model)]:
             shutil.copyfile(p, src / p.name)
         (src / "config.h").write_text(config_header(model, guid), encoding="utf-8")
-        lib = Path(tmp, f"{model}.so")
-        _compile(src, lib, cc)
-        files[f"binaries/linux64/{model}.so"] = lib.read_bytes()
+        for platform, cc in ccs.items():  # out of sources/: zig writes a .lib beside a .dll
+            lib = Path(tmp, platform.fmi2, f"{model}{platform.suffix}")
+            lib.parent.mkdir()
+            compile_binary(src, lib, cc, platform)
+            files[platform.binary(model)] = lib.read_bytes()
         for p in sorted(src.iterdir()):
             files[f"sources/{p.name}"] = p.read_bytes()
         c_files = sorted(p.name for p in src.glob("*.c"))
