@@ -1,18 +1,21 @@
 /*
  * pmlm_host: a minimal non-Python FMI 2.0 co-simulation host for one PMLM FMU.
  *
- * It does what a Simulink-style tool does: dlopen the FMU's binary, instantiate it,
+ * It does what a Simulink-style tool does: load the FMU's binary (dlopen; LoadLibrary on
+ * Windows), instantiate it,
  * drive one real input with v(t) = V sin(2 pi f t), step it, print t, v, y per step
  * (y: one real output).
  *
  *   pmlm_host [-l] [-r VR=REAL]... [-S VR=TEXT]... FMU_DIR MODEL GUID FORM STEPS H VR_IN VR_OUT
  *             [V F]
  *
- * FMU_DIR  the unzipped FMU (an absolute path; binaries/linux64/MODEL.so, resources/)
+ * FMU_DIR  the unzipped FMU (an absolute path; binaries/linux64/MODEL.so, on Windows
+ *          binaries/win64/MODEL.dll; resources/)
  * MODEL    the modelIdentifier; GUID the guid attribute of its modelDescription.xml
  * FORM     how fmuResourceLocation is written (FMI 2.0, 2.1.5: an RFC 3986 file URI):
  *            uri        file:///p with each byte outside [A-Za-z0-9-._~/] as %XX
- *                       (what fmpy and Python's Path.as_uri() give)
+ *                       (what fmpy and Python's Path.as_uri() give; on Windows p is
+ *                       the path with '/' for '\' and a '/' before its drive, C:/...)
  *            short      file:/p, same escapes
  *            localhost  file://localhost/p, same escapes
  *            raw        file://p, p unescaped (not a valid URI with spaces; common)
@@ -25,10 +28,12 @@
  * -r, -S   set a real / string parameter in initialization mode (fmi2SetReal/String)
  *
  * Build:  cc -std=c99 -I<fmpy>/c-code pmlm_host.c -ldl -lm -o pmlm_host
+ *         zig cc -target x86_64-windows-gnu -std=c99 -I<fmpy>/c-code pmlm_host.c
+ *             -o pmlm_host.exe   (Windows; tests/test_win64_fmus.py runs it under wine)
  * Nothing else is needed: the FMU's binary finds a Python by itself (see docs/interop.md).
- * Exit codes: 2 usage, 3 dlopen failed, 4 missing symbol, 5 an FMI call failed.
+ * Exit codes: 2 usage, 3 loading the binary failed, 4 missing symbol, 5 an FMI call
+ * failed.
  */
-#include <dlfcn.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -36,6 +41,31 @@
 #include <string.h>
 
 #include "fmi2FunctionTypes.h"
+
+#ifdef _WIN32
+#include <stdint.h>
+#include <windows.h>
+#define BINARY "%s\\binaries\\win64\\%s.dll"
+#define RESOURCES "%s\\resources"
+typedef HMODULE library;
+static library lib_open(const char *path) { return LoadLibraryA(path); }
+static void *lib_sym(library lib, const char *name) {
+    return (void *)(uintptr_t)GetProcAddress(lib, name);
+}
+static const char *lib_error(void) {
+    static char text[40];
+    snprintf(text, sizeof text, "LoadLibrary error %lu", (unsigned long)GetLastError());
+    return text;
+}
+#else
+#include <dlfcn.h>
+#define BINARY "%s/binaries/linux64/%s.so"
+#define RESOURCES "%s/resources"
+typedef void *library;
+static library lib_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+static void *lib_sym(library lib, const char *name) { return dlsym(lib, name); }
+static const char *lib_error(void) { return dlerror(); }
+#endif
 
 static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
                    fmi2String category, fmi2String message, ...) {
@@ -50,7 +80,7 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status
 }
 
 #define LOAD(type, name)                                                          \
-    type name = (type)dlsym(lib, #name);                                          \
+    type name = (type)lib_sym(lib, #name);                                        \
     if (!name) {                                                                  \
         fprintf(stderr, "pmlm_host: missing symbol %s\n", #name);               \
         return 4;                                                                 \
@@ -65,12 +95,24 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status
         }                                                                         \
     } while (0)
 
-/* path -> URI path part: bytes outside the unreserved set and '/' as %XX */
+/* path -> URI path part: bytes outside the unreserved set and '/' as %XX (on Windows
+   '\\' as '/', and C:\\p as /C:/p) */
 static void escape(const char *p, char *out, size_t n) {
     static const char hex[] = "0123456789ABCDEF";
     size_t j = 0;
+#ifdef _WIN32
+    if (p[0] && p[1] == ':' && n > 4) {
+        out[j++] = '/';
+        out[j++] = p[0];
+        out[j++] = ':';
+        p += 2;
+    }
+#endif
     for (; *p && j + 4 < n; ++p) {
         unsigned char ch = (unsigned char)*p;
+#ifdef _WIN32
+        if (ch == '\\') ch = '/';
+#endif
         if ((ch >= 'A' && ch <= 'Z') || (ch >= 'a' && ch <= 'z') || (ch >= '0' && ch <= '9') ||
             strchr("-._~/", ch)) {
             out[j++] = (char)ch;
@@ -121,8 +163,8 @@ int main(int argc, char **argv) {
     double freq = argc > 10 ? strtod(argv[10], NULL) : 5.0;
 
     char path[4096], res[4096], esc[12288], resources[12400];
-    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, model);
-    snprintf(res, sizeof res, "%s/resources", dir);
+    snprintf(path, sizeof path, BINARY, dir, model);
+    snprintf(res, sizeof res, RESOURCES, dir);
     escape(res, esc, sizeof esc);
     if (strcmp(form, "uri") == 0) {
         snprintf(resources, sizeof resources, "file://%s", esc);
@@ -139,9 +181,9 @@ int main(int argc, char **argv) {
         return 2;
     }
 
-    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    library lib = lib_open(path);
     if (!lib) {
-        fprintf(stderr, "pmlm_host: dlopen failed: %s\n", dlerror());
+        fprintf(stderr, "pmlm_host: loading %s failed: %s\n", path, lib_error());
         return 3;
     }
     LOAD(fmi2InstantiateTYPE *, fmi2Instantiate)
