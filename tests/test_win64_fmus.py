@@ -172,3 +172,24 @@ def test_a_missing_dll_is_reported_by_the_windows_host(fmus, hosts, wine_env, tm
                          env=wine_env)
     assert run.returncode == 3
     assert "binaries\\win64\\Trajectory.dll failed: LoadLibrary error 126" in run.stderr
+
+
+@pytest.mark.parametrize("bad", [["-r", "2=-0.1"], ["-S", "1=1,x"]])
+def test_refusals_log_the_linux64_messages(bad, fmus, hosts, wine_env, tmp_path):
+    """A refused parameter of the Disturbance (width below its min: the value written as
+    Python writes it; start_times that do not parse): the same status and the same
+    logged line on Windows as on Linux."""
+    from fmpy import read_model_description
+
+    unzip = tmp_path / "fmu"
+    with zipfile.ZipFile(fmus["Disturbance"]) as zf:
+        zf.extractall(unzip)
+    args = ["Disturbance", read_model_description(str(unzip)).guid, "uri", "10", "0.001",
+            "-", "0"]
+    lin = subprocess.run([str(hosts[0]), "-l", *bad, str(unzip), *args], capture_output=True,
+                         text=True, timeout=120)
+    win = subprocess.run(["wine", str(hosts[1]), "-l", *bad, _windows(unzip), *args],
+                         capture_output=True, text=True, timeout=120, env=wine_env)
+    assert lin.returncode == win.returncode == 5
+    assert "logStatusError: Disturbance 'Disturbance' at t = 0.0 s: parameter " in lin.stderr
+    assert win.stderr.replace("\r\n", "\n") == lin.stderr
