@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import struct
 import subprocess
 import sys
 import zipfile
@@ -29,14 +30,16 @@ HOST_C = REPO / "pmlm_model" / "interop" / "c" / "pmlm_host.c"
 #: largest magnitude of the column (measured over every real output of the four FMUs: at
 #: most 1.1e-12, the plant's y_ddot; 7.3e-16 for the controller's v; docs/fmus.md).
 BOUND = 1e-11
-#: model -> (driven input or -, printed output, host options, V, F) for 2,000 steps of
-#: 0.5 ms
+#: model -> (driven input or -, its real outputs that move, host options, V, F) for
+#: 2,000 steps of 0.5 ms (the controller's x_ref and rho stay constant with y_ref at 0)
 RUNS = {
-    "PMLMPlant": ("v", "y_dot", ["-r", "dm_amp=0.3"], "12.0", "3.0"),
-    "RobustBoundedController": ("y", "v", [], "0.1", "3.0"),
-    "Trajectory": ("-", "y_ref_ddot", ["-r", "omega=37.0"], "0", "0"),
-    "Disturbance": ("-", "F_ext", ["-r", "amplitude=2.5", "-S", "start_times=0.05,0.3,0.61"],
-                    "0", "0"),
+    "PMLMPlant": ("v", ("y", "y_dot", "y_ddot", "F_fric", "F_ripple", "m_actual"),
+                  ["-r", "dm_amp=0.3"], "12.0", "3.0"),
+    "RobustBoundedController": ("y", ("v", "e", "x", "h_stable"), [], "0.1", "3.0"),
+    "Trajectory": ("-", ("y_ref", "y_ref_dot", "y_ref_ddot"), ["-r", "omega=37.0"], "0",
+                   "0"),
+    "Disturbance": ("-", ("F_ext",), ["-r", "amplitude=2.5", "-S",
+                                       "start_times=0.05,0.3,0.61"], "0", "0"),
 }
 STEPS, H = 2000, "0.0005"
 
@@ -126,24 +129,38 @@ def _rows(run: subprocess.CompletedProcess) -> list[list[float]]:
     return [[float(x) for x in ln.split()] for ln in run.stdout.splitlines()]
 
 
-@pytest.mark.parametrize("model", list(RUNS))
-def test_win64_under_wine_gives_the_linux64_numbers(model, fmus, hosts, wine_env, tmp_path):
+def _ordinal(x: float) -> int:
+    """``x``'s place on the line of doubles (neighbouring doubles differ by 1)."""
+    i = struct.unpack("<q", struct.pack("<d", x))[0]
+    return i if i >= 0 else -(i & 0x7FFFFFFFFFFFFFFF)
+
+
+@pytest.fixture(scope="module")
+def unzipped(fmus, tmp_path_factory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("unzipped")
+    for model, fmu in fmus.items():
+        with zipfile.ZipFile(fmu) as zf:
+            zf.extractall(root / model)
+    return {model: root / model for model in fmus}
+
+
+@pytest.mark.parametrize(("model", "output"),
+                         [(m, o) for m, run in RUNS.items() for o in run[1]])
+def test_win64_under_wine_gives_the_linux64_numbers(model, output, unzipped, hosts,
+                                                     wine_env):
     """The same host on the same FMU, Linux against Windows (wine): the same number of
     rows, the same times (the host's own arithmetic, no libm), and the input and output
     within BOUND of the column's largest magnitude (where they differ: the math library,
-    glibc's against the DLL's, docs/fmus.md)."""
+    glibc's against the DLL's, docs/fmus.md). ``pytest -s`` prints by how much."""
     from fmpy import read_model_description
 
-    fmu = fmus[model]
-    unzip = tmp_path / "fmu"
-    with zipfile.ZipFile(fmu) as zf:
-        zf.extractall(unzip)
-    md = read_model_description(str(fmu))
+    unzip = unzipped[model]
+    md = read_model_description(str(unzip))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    vin, vout, sets, amp, freq = RUNS[model]
+    vin, _, sets, amp, freq = RUNS[model]
     sets = [f"{vr[s.split('=')[0]]}={s.split('=', 1)[1]}" if "=" in s else s for s in sets]
     args = [md.guid, "uri", str(STEPS), H, str(vr[vin]) if vin != "-" else "-",
-            str(vr[vout]), amp, freq]
+            str(vr[output]), amp, freq]
     linux_host, windows_host = hosts
     lin = _rows(subprocess.run([str(linux_host), *sets, str(unzip), model, *args],
                                capture_output=True, text=True, timeout=120))
@@ -152,13 +169,19 @@ def test_win64_under_wine_gives_the_linux64_numbers(model, fmus, hosts, wine_env
                                env=wine_env))
     assert len(win) == len(lin) == STEPS + 1
     assert [r[0] for r in win] == [r[0] for r in lin]
-    for col in (1, 2):
+    assert len({r[2] for r in lin}) > 300  # the output moved
+    for col, name in [(1, vin)] * (vin != "-") + [(2, output)]:  # the input, the output
         a, b = [r[col] for r in lin], [r[col] for r in win]
         assert all(math.isfinite(x) for x in b)
-        scale = max(map(abs, a))
+        scale = max(map(abs, a), default=0.0)
         worst = max(abs(x - y) for x, y in zip(a, b))
-        assert worst <= BOUND * scale, (col, worst, scale)
-    assert len({r[2] for r in lin}) > 300  # the output moved
+        assert worst <= BOUND * scale, (name, worst, scale)
+        ulps = max((abs(_ordinal(x) - _ordinal(y)) for x, y in zip(a, b)
+                    if abs(x) >= 1e-3 * scale), default=0)
+        differ = sum(x != y for x, y in zip(a, b))
+        print(f"\n{model} {name}: {differ} of {len(a)} differ, max abs {worst:.3g}, "
+              f"relative {worst / scale if scale else 0.0:.2g}, max ulps {ulps} "
+              "(where |value| >= 1e-3 of the largest)")
 
 
 def test_a_missing_dll_is_reported_by_the_windows_host(fmus, hosts, wine_env, tmp_path):
