@@ -45,8 +45,8 @@ STEPS, H = 2000, "0.0005"
 
 pytestmark = [
     pytest.mark.skipif(sys.platform != "linux", reason="wine runs on Linux"),
-    pytest.mark.skipif(shutil.which("wine") is None or not (
-        shutil.which("wine64") or Path("/usr/lib/wine/wine64").exists()),
+    pytest.mark.skipif(shutil.which("wine") is None or shutil.which("wineserver") is None
+                       or not (shutil.which("wine64") or Path("/usr/lib/wine/wine64").exists()),
         reason="no wine with its 64-bit loader (Debian: apt-get install wine wine64)"),
     pytest.mark.skipif(compiled.compiler(compiled.WIN64) is None,
                        reason="no zig (the ziglang package) for the win64 DLLs"),
