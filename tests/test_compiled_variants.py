@@ -192,7 +192,7 @@ def _same(a: Driver, b: Driver) -> None:
 def test_validate_and_layout(variant_fmus, fmi, interface):
     from fmpy.validation import validate_fmu
 
-    platform = compiled.VARIANTS[(fmi, interface)][1]
+    platform = compiled.LINUX64.fmi2 if fmi == "2.0" else compiled.LINUX64.fmi3
     for model, (native, python) in variant_fmus(fmi, interface).items():
         assert validate_fmu(str(native)) == []
         with zipfile.ZipFile(native) as zf:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..cosim.errors import OptionError, ScenarioError
-from .common import EXIT_FAIL, EXIT_OK, bad_input, error, writable_dir
+from .common import EXIT_FAIL, EXIT_OK, bad_input, error, to_stderr, writable_dir
 
 #: --fmi's values -> the builder's FMI versions
 _FMI = {"2": "2.0", "3": "3.0"}
@@ -51,7 +51,7 @@ def _build_native(args: argparse.Namespace) -> int:
     """The compiled FMUs of --fmi and --interface (no Python inside;
     pmlm_model.fmus.compiled)."""
     from ..fmus.builder import BuildError, ForeignFmuError
-    from ..fmus.compiled import build_native_fmus
+    from ..fmus.compiled import build_native_fmus, missing_platforms
 
     try:
         paths = build_native_fmus(args.names or None, dest=args.dest, fmi=_FMI[args.fmi],
@@ -63,6 +63,9 @@ def _build_native(args: argparse.Namespace) -> int:
         return EXIT_FAIL
     for p in paths:
         print(p)
+    for platform in missing_platforms():
+        to_stderr(f"pmlm: note: no binaries/{platform.fmi2} in these FMUs: that binary is "
+                  f"built with zig cc -target {platform.zig_target} (pip install ziglang)")
     return EXIT_OK
 
 
@@ -85,8 +88,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "Exchange (the importing tool's solver integrates the plant; "
                         "OpenModelica, Dymola, Simulink)")
     p.add_argument("--native", action="store_true",
-                   help="compiled FMUs that need no Python (built with $CC, zig or cc; "
-                        "sources/ inside), of --fmi and --interface; default folder: the "
-                        "cache's native/ (the variants other than FMI 2.0 co-simulation in "
-                        "its fmi<2|3>/<cs|me>/); run them with pmlm run --fmu-dir DEST")
+                   help="compiled FMUs that need no Python (linux64 built with $CC, zig or "
+                        "cc, win64 with zig; sources/ inside), of --fmi and --interface; "
+                        "default folder: the cache's native/ (the variants other than FMI 2.0 "
+                        "co-simulation in its fmi<2|3>/<cs|me>/); run them with pmlm run "
+                        "--fmus native")
     p.set_defaults(func=_cmd_build)

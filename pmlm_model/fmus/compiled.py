@@ -8,14 +8,17 @@ over it (as the Reference-FMUs), one model file
 ``csrc/<model>_fmu.c`` that calls the C twins of the core (pmlm_model/core/c) where the
 Python slave calls the core, and a ``config.h`` generated here from the model's interface
 table (value references, names, types, start values, min/max; as the Reference-FMUs'
-config.h). It is compiled (``compiler()``: $CC, else zig cc for glibc 2.17 from the ziglang
-package, else cc) with the twins' flags (no FMA contraction, no fast math) into
-``binaries/<platform>/<model>.so`` (FMI 2.0: linux64, FMI 3.0: x86_64-linux); the FMU
-carries every C file under ``sources/`` (FMI 2.0: listed in ``<SourceFiles>``; FMI 3.0:
-in ``sources/buildDescription.xml``) so an importer can compile it for another platform.
-The modelDescription.xml is the Python FMU's of the same variant (the builder's functions:
-same variables, units, structure) with needsExecutionTool="false" and its own GUID
-(instantiationToken).
+config.h). It is compiled with the twins' flags (no FMA contraction, no fast math) once
+for each platform of ``PLATFORMS`` that has a compiler (``compiler(platform)``):
+``binaries/<platform>/<model>.so`` (FMI 2.0: linux64, FMI 3.0: x86_64-linux; $CC, else
+zig cc for glibc 2.17 from the ziglang package, else cc) and ``binaries/<platform>/
+<model>.dll`` (FMI 2.0: win64, FMI 3.0: x86_64-windows; zig cc for x86_64-windows-gnu
+only; without the ziglang package the FMU is linux64 only, and ``pmlm build --native``
+says so). The FMU carries every C file under ``sources/`` (FMI 2.0: listed in
+``<SourceFiles>``; FMI 3.0: in ``sources/buildDescription.xml``) so an importer can
+compile it for another platform. The modelDescription.xml is the Python FMU's of the same
+variant (the builder's functions: same variables, units, structure) with
+needsExecutionTool="false" and its own GUID (instantiationToken).
 
 """
 
@@ -29,6 +32,7 @@ import subprocess
 import sys
 import tempfile
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from pathlib import Path
 
 from ..core import c as twins
@@ -42,13 +46,13 @@ CSRC = Path(__file__).resolve().parent / "csrc"
 NATIVE_MODELS = builder.FMU_NAMES
 #: Changes whenever the layout of a native FMU changes.
 NATIVE_FORMAT = "native-2"
-#: The variants: (FMI version, interface type) -> (the entry points in csrc/, the platform
-#: folder of the linux64 binary).
+#: The variants: (FMI version, interface type) -> the entry points in csrc/ (the binaries'
+#: folders: Platform.binary).
 VARIANTS = {
-    ("2.0", "cs"): ("fmi2Functions.c", "linux64"),
-    ("2.0", "me"): ("fmi2Functions.c", "linux64"),
-    ("3.0", "cs"): ("fmi3Functions.c", "x86_64-linux"),
-    ("3.0", "me"): ("fmi3Functions.c", "x86_64-linux"),
+    ("2.0", "cs"): "fmi2Functions.c",
+    ("2.0", "me"): "fmi2Functions.c",
+    ("3.0", "cs"): "fmi3Functions.c",
+    ("3.0", "me"): "fmi3Functions.c",
 }
 
 _C_TYPE = {REAL: "T_REAL", INTEGER: "T_INTEGER", BOOLEAN: "T_BOOLEAN", STRING: "T_STRING"}
@@ -123,7 +127,7 @@ def model_file(model: str) -> str:
 
 
 def _glue_files(model: str, fmi: str = "2.0") -> list[Path]:
-    entries = VARIANTS[(fmi, "cs")][0]
+    entries = VARIANTS[(fmi, "cs")]
     return [CSRC / n for n in ("cosimulation.c", "cosimulation.h", entries, "model.h",
                                "nostates.h", "stateless.h", model_file(model))]
 
@@ -139,34 +143,80 @@ def native_stamp() -> str:
     return h.hexdigest()
 
 
-#: zig's target for linux64: glibc 2.17, so the binary loads on any glibc >= 2.17.
-ZIG_TARGET = "x86_64-linux-gnu.2.17"
+@dataclass(frozen=True)
+class Platform:
+    """A platform a compiled FMU carries a binary for."""
+
+    #: the folder under binaries/ in an FMI 2.0 FMU (FMI 2.0 section 2.3)
+    fmi2: str
+    #: the folder under binaries/ in an FMI 3.0 FMU (its platform tuple, FMI 3.0 2.5.1.1)
+    fmi3: str
+    #: zig cc -target
+    zig_target: str
+    #: the binary's file name ending
+    suffix: str
+    #: link flags of this platform (after the twins' CFLAGS)
+    flags: tuple[str, ...]
+
+    def binary(self, model: str, fmi: str = "2.0") -> str:
+        """The binary's name inside an FMU of standard ``fmi``."""
+        folder = self.fmi2 if fmi.startswith("2") else self.fmi3
+        return f"binaries/{folder}/{model}{self.suffix}"
 
 
-def compiler() -> list[str] | None:
-    """The C compiler command used: $CC if set; else ``zig cc -target ZIG_TARGET`` from the
-    ziglang package if it is installed; else cc, else gcc (None if there is none)."""
+#: linux64: glibc 2.17 under zig, so the binary loads on any glibc >= 2.17; no build id.
+LINUX64 = Platform("linux64", "x86_64-linux", "x86_64-linux-gnu.2.17", ".so",
+                   ("-Wl,--build-id=none", "-fPIC"))
+#: win64: MinGW-w64 against the Universal CRT (only Windows system DLLs, no Visual C++
+#: runtime; docs/fmus.md lists the imports); lld writes a content hash, not a date.
+WIN64 = Platform("win64", "x86_64-windows", "x86_64-windows-gnu", ".dll", ())
+#: Every platform a compiled FMU may carry, linux64 first (it is required).
+PLATFORMS = (LINUX64, WIN64)
+#: zig's target for linux64.
+ZIG_TARGET = LINUX64.zig_target
+
+
+def _zig(platform: Platform) -> list[str] | None:
+    if importlib.util.find_spec("ziglang") is None:
+        return None
+    return [sys.executable, "-m", "ziglang", "cc", "-target", platform.zig_target]
+
+
+def compiler(platform: Platform = LINUX64) -> list[str] | None:
+    """The C compiler command for ``platform`` (None if there is none). linux64: $CC if
+    set; else ``zig cc -target`` its target from the ziglang package if it is installed;
+    else cc, else gcc. Any other platform: zig only (a cross compiler with its C
+    libraries)."""
+    if platform != LINUX64:
+        return _zig(platform)
     cc = os.environ.get("CC")
     if cc:
         return [cc] if shutil.which(cc) else None
-    if importlib.util.find_spec("ziglang") is not None:
-        return [sys.executable, "-m", "ziglang", "cc", "-target", ZIG_TARGET]
+    zig = _zig(platform)
+    if zig is not None:
+        return zig
     for cc in ("cc", "gcc"):
         if shutil.which(cc):
             return [cc]
     return None
 
 
-def _compile(src: Path, out: Path, cc: list[str]) -> None:
+def missing_platforms() -> list[Platform]:
+    """The platforms that the compiled FMUs built here carry no binary for (no
+    compiler)."""
+    return [p for p in PLATFORMS if compiler(p) is None]
+
+
+def compile_binary(src: Path, out: Path, cc: list[str], platform: Platform) -> None:
+    """Compile every C file of ``src`` into the shared library ``out`` for ``platform``."""
     # in src/, by relative names: no build path in the binary (a rebuild gives its bytes)
     sources = sorted(p.name for p in src.glob("*.c"))
-    cmd = [*cc, *twins.CFLAGS, "-g0", "-s", "-Wl,--build-id=none", "-fPIC", "-shared",
-           "-fvisibility=hidden", "-I", ".",
-           *sources, "-o", str(out.resolve()), "-lm"]
+    cmd = [*cc, *twins.CFLAGS, "-g0", "-s", *platform.flags, "-shared",
+           "-fvisibility=hidden", "-I", ".", *sources, "-o", str(out.resolve()), "-lm"]
     run = subprocess.run(cmd, capture_output=True, text=True, cwd=src)
     if run.returncode != 0:
-        raise builder.BuildError(f"compiling {out.name} failed ({' '.join(cmd)}):\n"
-                                 f"{run.stderr.strip()}")
+        raise builder.BuildError(f"compiling {out.name} for {platform.fmi2} failed "
+                                 f"({' '.join(cmd)}):\n{run.stderr.strip()}")
 
 
 def _slave(model: str, fmi: str, interface: str) -> dict:
@@ -242,18 +292,19 @@ def build_native_fmus(names: list[str] | None = None, dest: str | Path | None = 
                       fmi: str = "2.0", interface: str = "cs") -> list[Path]:
     """Build the compiled FMUs ``names`` (default: all of ``NATIVE_MODELS``) of FMI version
     ``fmi`` ("2.0", "3.0") and interface type ``interface`` ("cs", "me") into ``dest``
-    (default: ``native_dest(fmi, interface)``); returns their paths. Raises
-    CompilerMissingError without a C compiler, BuildError if a build or fmpy validation fails,
-    ForeignFmuError if a file it would replace is not one this project wrote, ValueError for
-    an unknown variant."""
+    (default: ``native_dest(fmi, interface)``), each with a binary for every platform that
+    has a compiler (``missing_platforms()`` names the others); returns their paths. Raises
+    CompilerMissingError without a C compiler for linux64, BuildError if a build or fmpy
+    validation fails, ForeignFmuError if a file it would replace is not one this project
+    wrote, ValueError for an unknown variant."""
     builder._check_variant(fmi, interface)
     names = list(names or NATIVE_MODELS)
     for n in names:
         if n not in NATIVE_MODELS:
             raise builder.BuildError(f"no compiled FMU of {n!r} yet: the compiled models are "
                                      f"{', '.join(NATIVE_MODELS)}")
-    cc = compiler()
-    if cc is None:
+    ccs = {p: cc for p in PLATFORMS if (cc := compiler(p)) is not None}
+    if LINUX64 not in ccs:
         cc_env = os.environ.get("CC")
         raise CompilerMissingError(f"no C compiler found: CC={cc_env!r} is not a command (unset "
                               "it, or name a compiler)" if cc_env else
@@ -268,16 +319,15 @@ def build_native_fmus(names: list[str] | None = None, dest: str | Path | None = 
     cache.trusted_dir(dest)
     dest.mkdir(parents=True, exist_ok=True)
     digest = native_stamp()
-    return [_build_one(n, digest, dest, cc, fmi, interface) for n in names]
+    return [_build_one(n, digest, dest, ccs, fmi, interface) for n in names]
 
 
-def _build_one(model: str, digest: str, dest: Path, cc: list[str], fmi: str,
-               interface: str) -> Path:
+def _build_one(model: str, digest: str, dest: Path, ccs: dict[Platform, list[str]],
+               fmi: str, interface: str) -> Path:
     from fmpy.validation import validate_fmu
 
     guid = builder.fmu_guid(digest, model, fmi, interface)  # = native_guid(...)
     info = _slave(model, fmi, interface)
-    platform = VARIANTS[(fmi, interface)][1]
     files: dict[str, bytes] = {}
     with tempfile.TemporaryDirectory(prefix="pmlm_native_", dir=cache.private_tmpdir()) as tmp:
         src = Path(tmp, "sources")
@@ -286,9 +336,11 @@ def _build_one(model: str, digest: str, dest: Path, cc: list[str], fmi: str,
             shutil.copyfile(p, src / p.name)
         (src / "config.h").write_text(config_header(model, guid, interface, _nominals(info)),
                                       encoding="utf-8")
-        lib = Path(tmp, f"{model}.so")
-        _compile(src, lib, cc)
-        files[f"binaries/{platform}/{model}.so"] = lib.read_bytes()
+        for platform, cc in ccs.items():  # out of sources/: zig writes a .lib beside a .dll
+            lib = Path(tmp, platform.fmi2, f"{model}{platform.suffix}")
+            lib.parent.mkdir()
+            compile_binary(src, lib, cc, platform)
+            files[platform.binary(model, fmi)] = lib.read_bytes()
         for p in sorted(src.iterdir()):
             files[f"sources/{p.name}"] = p.read_bytes()
         c_files = sorted(p.name for p in src.glob("*.c"))
