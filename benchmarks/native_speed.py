@@ -10,10 +10,15 @@ in every repeat (medians), in one sitting:
 
 - ``calls``: fmu_calls.py's raw-FMI per-call costs (setReal, doStep, getReal, the ctypes
   floor, a master's step) of each native FMU against its Python twin;
-- ``chost``: the paper's loop (paper_sim_sine_constrained: plant, controller, trajectory;
+- ``chost``: the paper's loop (paper_exp_sine_constrained, the Sec. V-B experiment the
+  board ran at 0.1 ms: plant, controller, trajectory, disturbance in the standard loop;
   0.1 ms fixed step, Jacobi, ``--stop`` s: 250,000 steps for 25 s) in a plain C host on the
   native FMUs (benchmarks/paper_loop.c, no Python in the process), as a real-time factor
-  (simulated s / wall s); with ``--chost-python`` the same host on the Python FMUs too;
+  (simulated s / wall s); with ``--chost-python`` the same host on the Python FMUs too.
+  (paper_sim_sine_constrained, whose sine peaks 1 mm from the bound, leaves the bound at
+  5.18 s at a fixed 0.1 ms step, Jacobi or Gauss-Seidel: its step is below h_stable only
+  with the variable-step algorithms, docs/design.md 'Sampled-data stability near the
+  bound');
 - ``master``: the same loop through ``pmlm run --algorithm jacobi --step 1e-4 --stop S
   --fmu-dir DIR``, native against Python: the master's run time (summary.json's
   wall_time_s, the monolithic reference's time not included) and the process's wall;
@@ -49,7 +54,7 @@ ROOT = Path(__file__).resolve().parent.parent
 LOOP_C = Path(__file__).resolve().parent / "paper_loop.c"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-PAPER = "paper_sim_sine_constrained"
+PAPER = "paper_exp_sine_constrained"
 STRESS = "stress_sine_02mm_constrained"
 KINDS = ("native", "python")
 PARTS = ("calls", "chost", "master", "campaign")
@@ -171,7 +176,8 @@ def part_calls(folders: dict[str, Path], n: int, repeats: int) -> None:
 
 
 def part_chost(folders: dict[str, Path], stop: float, repeats: int, python: bool,
-               tmp: Path) -> None:
+               tmp: Path) -> str:
+    """Part 2; returns the host's rows on the native FMUs."""
     exe = compile_loop(tmp)
     sc = loop_scenario(stop)
     kinds = KINDS if python else ("native",)
@@ -197,6 +203,7 @@ def part_chost(folders: dict[str, Path], stop: float, repeats: int, python: bool
               f"{med['cpu']:.3f} s: real-time factor {med['rtf']:.2f}")
     if python:
         print(f"  rows native == Python: {rows['native'] == rows['python']}")
+    return rows["native"]
 
 
 def _pmlm_timed(args: list) -> tuple[float, float, subprocess.CompletedProcess]:
@@ -210,7 +217,16 @@ def _pmlm_timed(args: list) -> tuple[float, float, subprocess.CompletedProcess]:
     return wall, cpu, p
 
 
-def part_master(folders: dict[str, Path], stop: float, repeats: int, tmp: Path) -> None:
+def same_rows(host_rows: str, timeseries: Path) -> bool:
+    """True if paper_loop's rows are the numbers of a timeseries.csv, bit for bit."""
+    with timeseries.open(newline="") as f:
+        master = [[float(x) for x in row] for row in list(csv.reader(f))[1:]]
+    return [[float(x) for x in ln.split()] for ln in host_rows.splitlines()] == master
+
+
+def part_master(folders: dict[str, Path], stop: float, repeats: int, tmp: Path,
+                host_rows: str | None = None) -> None:
+    """Part 3; ``host_rows``: part 2's rows, compared with the master's on the native FMUs."""
     runs: dict[str, list[tuple[float, float, float]]] = {k: [] for k in KINDS}
     for r in range(repeats):
         for k in KINDS:
@@ -235,6 +251,9 @@ def part_master(folders: dict[str, Path], stop: float, repeats: int, tmp: Path) 
               f"factor {stop / m[0]:.2f}); the command {m[1]:.2f} s wall, {m[2]:.2f} s CPU")
     print(f"  Python / native: master {med['python'][0] / med['native'][0]:.2f}x (target >= 3), "
           f"command {med['python'][1] / med['native'][1]:.2f}x; timeseries.csv identical: {same}")
+    if host_rows is not None:
+        print("  the C host's rows (part 2) == pmlm run's on the native FMUs: "
+              f"{same_rows(host_rows, tmp / 'run_native_0' / 'timeseries.csv')}")
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -334,14 +353,15 @@ def main(argv: list[str] | None = None) -> int:
     tmp = Path(tempfile.mkdtemp(prefix="pmlm_native_speed_"))
     try:
         folders = build(tmp)
+        host_rows = None
         print(f"native vs Python FMUs, one sitting (load average "
               f"{' '.join(f'{x:.2f}' for x in __import__('os').getloadavg())})")
         if "calls" in parts:
             part_calls(folders, args.n, args.repeats)
         if "chost" in parts:
-            part_chost(folders, args.stop, args.repeats, args.chost_python, tmp)
+            host_rows = part_chost(folders, args.stop, args.repeats, args.chost_python, tmp)
         if "master" in parts:
-            part_master(folders, args.stop, args.repeats, tmp)
+            part_master(folders, args.stop, args.repeats, tmp, host_rows)
         if "campaign" in parts:
             part_campaign(folders, args.samples, args.campaign_repeats, tmp)
     finally:

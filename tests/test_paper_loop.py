@@ -1,7 +1,8 @@
 """benchmarks/paper_loop.c, the plain C host of the native-speed benchmark
 (benchmarks/native_speed.py): it builds, and on the compiled FMUs its first steps of the
-paper loop (paper_sim_sine_constrained at a 0.1 ms fixed step, Jacobi) are the master's,
-every recorded output bit for bit. No timing here."""
+paper loop (paper_exp_sine_constrained at its 0.1 ms fixed step, Jacobi: four FMUs, a String
+and an Enumeration parameter) are the master's, every recorded output bit for bit. No
+timing here."""
 
 from __future__ import annotations
 
@@ -29,7 +30,7 @@ def test_c_loop_host_equals_the_master(tmp_path):
     folder = tmp_path / "native"
     compiled.build_native_fmus(dest=folder)
     exe = native_speed.compile_loop(tmp_path)
-    sc = native_speed.loop_scenario(stop=0.05)  # 500 steps, a row every 100
+    sc = native_speed.loop_scenario(stop=0.05)  # 500 steps, a row every 10
     spec = tmp_path / "loop.spec"
     spec.write_text(native_speed.loop_spec(sc, folder, tmp_path / "unzip"))
     rows, fig = native_speed.run_loop(exe, spec)
@@ -40,15 +41,17 @@ def test_c_loop_host_equals_the_master(tmp_path):
                           "--algorithm", "jacobi", "--step", "1e-4", "--stop", "0.05",
                           "--fmu-dir", str(folder), "--no-plots", "--quiet", "--out", str(out)],
                          capture_output=True, text=True, cwd=REPO, timeout=300)
-    assert run.returncode in (0, 1), run.stderr  # 1: the scenario's checks fail at 0.05 s
+    assert run.returncode in (0, 1), run.stderr  # 1: a check fails at 0.05 s
     assert "rebuilding" not in run.stderr
     with (out / "timeseries.csv").open(newline="") as f:
         master = [[float(x) for x in row] for row in list(csv.reader(f))[1:]]
     host = [[float(x) for x in ln.split()] for ln in rows.splitlines()]
-    assert len(host) == len(master) == 6
-    assert len(host[0]) == len(master[0]) == 16  # time and the 15 Real outputs
+    assert len(host) == len(master) == 51
+    assert len(host[0]) == len(master[0]) == 17  # time and the 16 Real outputs
     assert host == master
-    assert len({r[1] for r in host}) == 6  # y moved
+    assert native_speed.same_rows(rows, out / "timeseries.csv")
+    assert not native_speed.same_rows(rows.replace("\n", " 0\n", 1), out / "timeseries.csv")
+    assert len({r[1] for r in host}) > 40  # y moved
 
 
 def test_c_loop_host_refuses_a_bad_spec(tmp_path):
