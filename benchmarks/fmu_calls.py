@@ -17,6 +17,9 @@ preallocated ctypes buffers, as the coupling calls them:
 - ``floor``: fmi2GetRealStatus, a call that does not reach Python (ctypes alone);
 - ``step``: setReal + doStep + getReal in turn, a master's per-step work on this FMU.
 
+A folder of compiled FMUs (``pmlm build --native --dest DIR``) and one of Python FMUs,
+given with ``--no-pythonfmu``, compare the two kinds (benchmarks/native_speed.py, part 1).
+
 Microseconds of process CPU time per call (less disturbed than wall time by other load on
 a shared machine), median of ``--repeats``; in each repeat every (folder, FMU) is measured
 in turn, so that the columns are side by side.
