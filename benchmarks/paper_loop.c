@@ -193,7 +193,7 @@ static int load(Instance *f, double start, double stop) {
     return 0;
 }
 
-static char *dup(const char *s) {
+static char *copy_text(const char *s) {
     char *d = malloc(strlen(s) + 1);
     if (d) strcpy(d, s);
     return d;
@@ -227,10 +227,10 @@ int main(int argc, char **argv) {
             if (n_fmus == MAX_FMUS || sscanf(rest, "%4095s %4095s %511s %511s", a, b, c, d) != 4)
                 return bad_spec(spec, ln, "expected: fmu NAME DIR MODEL GUID (8 at most)");
             Instance *f = &fmus[n_fmus++];
-            f->name = dup(a);
-            f->dir = dup(b);
-            f->model = dup(c);
-            f->guid = dup(d);
+            f->name = copy_text(a);
+            f->dir = copy_text(b);
+            f->model = copy_text(c);
+            f->guid = copy_text(d);
         } else if (!strcmp(word, "real") || !strcmp(word, "integer") ||
                    !strcmp(word, "boolean") || !strcmp(word, "string")) {
             if (!last || last->n_params == MAX_VARS)
@@ -238,7 +238,7 @@ int main(int argc, char **argv) {
             Param *p = &last->params[last->n_params++];
             unsigned vr;
             int n = 0;
-            p->kind = word[0] == 'b' ? 'b' : word[0];
+            p->kind = word[0]; /* r, i, b, s */
             if (sscanf(rest, "%u %n", &vr, &n) != 1)
                 return bad_spec(spec, ln, "expected: KIND VR VALUE");
             p->vr = vr;
@@ -246,7 +246,7 @@ int main(int argc, char **argv) {
                 return bad_spec(spec, ln, "expected a real value");
             if ((p->kind == 'i' || p->kind == 'b') && sscanf(rest + n, "%d", &p->integer) != 1)
                 return bad_spec(spec, ln, "expected an integer value");
-            if (p->kind == 's') p->text = dup(rest + n);
+            if (p->kind == 's') p->text = copy_text(rest + n);
         } else if (strcmp(word, "order") == 0) {
             int n = 0, i;
             while (n_order < MAX_FMUS && sscanf(rest, "%d%n", &i, &n) == 1) {
