@@ -21,8 +21,9 @@ in every repeat (medians), in one sitting:
   bound');
 - ``master``: the same loop through ``pmlm run --algorithm jacobi --step 1e-4 --stop S
   --fmu-dir DIR``, native against Python: the master's run time (summary.json's
-  wall_time_s, the monolithic reference's time not included) and the process's wall;
-  timeseries.csv of the two compared byte for byte;
+  wall_time_s, the monolithic reference's time not included), the command's wall, and
+  the CPU time of the same run in this process (``run_scenario``, what ``pmlm run``
+  calls); timeseries.csv of the two compared byte for byte;
 - ``campaign``: one stress sample (``pmlm campaign stress_sine_02mm_constrained --replay
   0``) and a ``--samples`` stress pair (the scenario and its versus,
   stress_sine_02mm_unconstrained) through ``pmlm campaign --workers 0`` (one process, one
@@ -224,10 +225,27 @@ def same_rows(host_rows: str, timeseries: Path) -> bool:
     return [[float(x) for x in ln.split()] for ln in host_rows.splitlines()] == master
 
 
+def master_cpu(sc, folder: Path) -> float:
+    """CPU seconds of this process for ``run_scenario`` (what ``pmlm run`` calls, without
+    the monolithic reference and the output files) of ``sc`` on the FMUs in ``folder``."""
+    from pmlm_model.cosim.run.master import run_scenario
+
+    paths = {t: folder / f"{t}.fmu" for t in {i.type for i in sc.fmus.values()}}
+    c0 = time.process_time()
+    res = run_scenario(sc, paths, progress=False)
+    cpu = time.process_time() - c0
+    if res.error is not None:
+        raise SystemExit(f"native_speed: run_scenario on {folder} stopped: {res.error}")
+    return cpu
+
+
 def part_master(folders: dict[str, Path], stop: float, repeats: int, tmp: Path,
                 host_rows: str | None = None) -> None:
     """Part 3; ``host_rows``: part 2's rows, compared with the master's on the native FMUs."""
-    runs: dict[str, list[tuple[float, float, float]]] = {k: [] for k in KINDS}
+    runs: dict[str, list[tuple[float, float, float, float]]] = {k: [] for k in KINDS}
+    sc = loop_scenario(stop)
+    for k in KINDS:  # warm-up: the imports and the unpacking of the FMUs, not measured
+        master_cpu(loop_scenario(0.01), folders[k])
     for r in range(repeats):
         for k in KINDS:
             out = tmp / f"run_{k}_{r}"
@@ -237,20 +255,22 @@ def part_master(folders: dict[str, Path], stop: float, repeats: int, tmp: Path,
             summary = json.loads((out / "summary.json").read_text())
             if not summary["completed"]:
                 raise SystemExit(f"native_speed: pmlm run on {k} stopped: {p.stderr[-2000:]}")
-            runs[k].append((summary["wall_time_s"], wall, cpu))
+            runs[k].append((summary["wall_time_s"], master_cpu(sc, folders[k]), wall, cpu))
     same = all((tmp / f"run_native_{r}" / "timeseries.csv").read_bytes()
                == (tmp / f"run_python_{r}" / "timeseries.csv").read_bytes()
                for r in range(repeats))
-    n = round(stop / 1e-4)
-    med = {k: [statistics.median(x[i] for x in runs[k]) for i in range(3)] for k in KINDS}
+    n = sc.experiment.n_steps
+    med = {k: [statistics.median(x[i] for x in runs[k]) for i in range(4)] for k in KINDS}
     print(f"\n3. pmlm run {PAPER} --algorithm jacobi --step 1e-4 --stop {stop:g} "
           f"({n} steps), median of {repeats}")
     for k in KINDS:
         m = med[k]
-        print(f"  {k:<7} master {m[0]:.2f} s ({m[0] / n * 1e6:.1f} us/step, real-time "
-              f"factor {stop / m[0]:.2f}); the command {m[1]:.2f} s wall, {m[2]:.2f} s CPU")
-    print(f"  Python / native: master {med['python'][0] / med['native'][0]:.2f}x (target >= 3), "
-          f"command {med['python'][1] / med['native'][1]:.2f}x; timeseries.csv identical: {same}")
+        print(f"  {k:<7} master {m[0]:.2f} s wall ({m[0] / n * 1e6:.1f} us/step, real-time "
+              f"factor {stop / m[0]:.2f}), {m[1]:.2f} s CPU in process ({m[1] / n * 1e6:.1f} "
+              f"us/step); the command {m[2]:.2f} s wall, {m[3]:.2f} s CPU")
+    r = [med["python"][i] / med["native"][i] for i in range(4)]
+    print(f"  Python / native: master {r[0]:.2f}x wall, {r[1]:.2f}x CPU (target >= 3), the "
+          f"command {r[2]:.2f}x wall; timeseries.csv identical: {same}")
     if host_rows is not None:
         print("  the C host's rows (part 2) == pmlm run's on the native FMUs: "
               f"{same_rows(host_rows, tmp / 'run_native_0' / 'timeseries.csv')}")
