@@ -292,20 +292,21 @@ def _campaign_wall(out: Path) -> float:
     return sum(json.loads(f.read_text())["wall_time_s"] for f in out.glob("*/campaign.json"))
 
 
-def _replay(out: Path, p: subprocess.CompletedProcess) -> tuple[float, tuple]:
-    """(run seconds of the pair: summary.json's wall_time_s, (printed rows without the
-    output folder, timeseries.csv bytes)) of one ``--replay``."""
+def _replay(out: Path, p: subprocess.CompletedProcess) -> tuple[float, float, tuple]:
+    """(run seconds of the pair and of the sample of STRESS alone: summary.json's
+    wall_time_s, (printed rows without the output folder, timeseries.csv bytes)) of one
+    ``--replay``."""
     lines = tuple(ln.split(" -> ")[0] for ln in p.stdout.splitlines())
     runs = sorted(out.glob("*/summary.json"))
-    wall = sum(json.loads(f.read_text())["wall_time_s"] for f in runs)
+    walls = {f.parent.name: json.loads(f.read_text())["wall_time_s"] for f in runs}
     series = tuple((f.parent / "timeseries.csv").read_bytes() for f in runs)
-    return wall, (lines, series)
+    return sum(walls.values()), walls[STRESS], (lines, series)
 
 
 def part_campaign(folders: dict[str, Path], samples: int, repeats: int, tmp: Path) -> None:
     """Part 4; the CPU per further sample pair is the figure least disturbed by other load
     (the command's start-up and the campaign's fixed costs taken out)."""
-    one: dict[str, list[tuple[float, float, float]]] = {k: [] for k in KINDS}
+    one: dict[str, list[tuple[float, float, float, float]]] = {k: [] for k in KINDS}
     pair: dict[str, list[tuple[float, float, float]]] = {k: [] for k in KINDS}
     rows: dict[str, list] = {}
     replay: dict[str, tuple] = {}
@@ -317,8 +318,8 @@ def part_campaign(folders: dict[str, Path], samples: int, repeats: int, tmp: Pat
                                       "--out", out])
             if p.returncode not in (0, 1):
                 raise SystemExit(f"native_speed: pmlm campaign --replay: {p.stderr[-2000:]}")
-            run_s, replay[k] = _replay(out, p)
-            one[k].append((run_s, wall, cpu))
+            run_s, alone, replay[k] = _replay(out, p)
+            one[k].append((run_s, wall, cpu, alone))
     for r in range(repeats):
         for k in KINDS:
             out = tmp / f"campaign_{k}_{r}"
@@ -332,7 +333,9 @@ def part_campaign(folders: dict[str, Path], samples: int, repeats: int, tmp: Pat
     same = rows["native"] == rows["python"] and len(rows["native"]) == 3
     print(f"\n4. pmlm campaign {STRESS} (versus stress_sine_02mm_unconstrained), "
           f"--workers 0 (one process), median of {repeats}")
-    o = {k: [statistics.median(x[i] for x in one[k]) for i in range(3)] for k in KINDS}
+    o = {k: [statistics.median(x[i] for x in one[k]) for i in range(4)] for k in KINDS}
+    print(f"  one sample of {STRESS} (--replay 0): native {o['native'][3]:.3f} s, Python "
+          f"{o['python'][3]:.3f} s: {o['python'][3] / o['native'][3]:.2f}x")
     print(f"  one sample pair (--replay 0): native {o['native'][0]:.3f} s, Python "
           f"{o['python'][0]:.3f} s of runs: {o['python'][0] / o['native'][0]:.2f}x (the "
           f"commands: {o['native'][1]:.2f} s, {o['python'][1]:.2f} s wall); printed rows and "
@@ -367,6 +370,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="also run the C host on the Python FMUs (slow: ~100 us/step)")
     args = ap.parse_args(argv)
     parts = args.parts.split(",")
+    for name, value, least in (("--repeats", args.repeats, 1), ("--samples", args.samples, 2),
+                               ("--campaign-repeats", args.campaign_repeats, 1),
+                               ("--n", args.n, 1)):
+        if value < least:
+            ap.error(f"{name}: expected an integer >= {least}, got {value}")
+    if not args.stop > 0:
+        ap.error(f"--stop: expected a positive number of seconds, got {args.stop}")
     for p in parts:
         if p not in PARTS:
             ap.error(f"--parts: {p!r} is not one of {', '.join(PARTS)}")
