@@ -398,27 +398,37 @@ def test_quickstart_through_the_master_byte_identical(fmus, tmp_path):
         assert compiled.is_native(native_dir / f"{n}.fmu")
 
 
-def _host_cmd(exe: Path, fmu: Path, unzip: Path) -> list[str]:
+def _host_cmd(exe: Path, fmu: Path, unzip: Path, model: str = "PMLMPlant") -> list[str]:
+    """The C host's command for ``model``: its driven input, first moving output, options
+    and input sine of test_win64_fmus.RUNS, 400 steps of 0.5 ms."""
     from fmpy import read_model_description
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from test_win64_fmus import RUNS
 
     with zipfile.ZipFile(fmu) as zf:
         zf.extractall(unzip)
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    return [str(exe), str(unzip), "PMLMPlant", md.guid, "path", "400", "0.0005",
-            str(vr["v"]), str(vr["y"]), "12.0", "3.0"]
+    vr["-"] = "-"
+    var_in, outs, options, amp, freq = RUNS[model]
+    opts = [o if o.startswith("-") else f"{vr[o.split('=')[0]]}={o.split('=', 1)[1]}"
+            for o in options]
+    return [str(exe), *opts, str(unzip), model, md.guid, "path", "400", "0.0005",
+            str(vr[var_in]), str(vr[outs[0]]), amp, freq]
 
 
-def test_plain_c_host_with_no_python_reachable(fmus, tmp_path):
-    """The project's C host (pmlm_model/interop/c/pmlm_host.c) runs the compiled plant under
+@pytest.mark.parametrize("model", list(compiled.NATIVE_MODELS))
+def test_plain_c_host_with_no_python_reachable(fmus, tmp_path, model):
+    """The project's C host (pmlm_model/interop/c/pmlm_host.c) runs each compiled FMU under
     ``env -i`` (with every libpython hidden in a private mount namespace where root and
-    unshare allow it) and prints what it prints on the Python plant, digit for digit."""
+    unshare allow it) and prints what it prints on the Python FMU, digit for digit."""
     sys.path.insert(0, str(REPO / "tests"))
     from test_interop_c_host import compile_host
 
     exe = compile_host(tmp_path)
-    native, python = fmus["PMLMPlant"]
-    cmd = _host_cmd(exe, native, tmp_path / "native")
+    native, python = fmus[model]
+    cmd = _host_cmd(exe, native, tmp_path / "native", model)
     prefix = ["env", "-i", "PATH=/nonexistent"]
     if os.geteuid() == 0 and shutil.which("unshare"):
         hide = [str(p) for d in ("/usr/lib/x86_64-linux-gnu", "/usr/lib", "/usr/local/lib",
@@ -438,14 +448,14 @@ def test_plain_c_host_with_no_python_reachable(fmus, tmp_path):
                       f"{mounts or 'true'} && exec env -i PATH=/nonexistent \"$0\" \"$@\""]
     out = subprocess.run([*prefix, *cmd], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
-    ref = subprocess.run(_host_cmd(exe, python, tmp_path / "python"), capture_output=True,
-                         text=True, timeout=120)
+    ref = subprocess.run(_host_cmd(exe, python, tmp_path / "python", model),
+                         capture_output=True, text=True, timeout=120)
     assert ref.returncode == 0, ref.stderr[-2000:]
     assert len(out.stdout.splitlines()) == 401
     assert out.stdout == ref.stdout
-    assert len({ln.split()[2] for ln in out.stdout.splitlines()}) > 300  # y moved
-    if prefix[0] == "unshare":  # there the Python plant finds no interpreter
-        hidden = subprocess.run([*prefix, *_host_cmd(exe, python, tmp_path / "python")],
+    assert len({ln.split()[2] for ln in out.stdout.splitlines()}) > 20  # the output moved
+    if prefix[0] == "unshare":  # there the Python FMU finds no interpreter
+        hidden = subprocess.run([*prefix, *_host_cmd(exe, python, tmp_path / "python", model)],
                                 capture_output=True, text=True, timeout=120)
         assert hidden.returncode == 5, hidden.stderr[-2000:]
 
