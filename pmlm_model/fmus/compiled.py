@@ -38,7 +38,7 @@ from pathlib import Path
 from ..core import c as twins
 from ..interfaces import INTERFACES, OUTPUT, PARAMETER
 from ..interfaces.var import BOOLEAN, INTEGER, REAL, STRING, Var
-from . import builder, cache
+from . import builder, cache, fmi_headers
 
 CSRC = Path(__file__).resolve().parent / "csrc"
 #: Models with a compiled FMU: all four, each with its model file csrc/<slave>_fmu.c (named
@@ -128,15 +128,17 @@ def model_file(model: str) -> str:
 
 def _glue_files(model: str, fmi: str = "2.0") -> list[Path]:
     entries = VARIANTS[(fmi, "cs")]
-    return [CSRC / n for n in ("cosimulation.c", "cosimulation.h", entries, "model.h",
-                               "nostates.h", "stateless.h", model_file(model))]
+    return [*(CSRC / n for n in ("cosimulation.c", "cosimulation.h", entries, "model.h",
+                                 "nostates.h", "stateless.h", model_file(model))),
+            *fmi_headers.headers(fmi)]
 
 
 def native_stamp() -> str:
     """SHA-256 (hex) of the Python FMUs' inputs and of every C file a native FMU is built
     from."""
     h = hashlib.sha256(f"{NATIVE_FORMAT}\0{builder.source_stamp()}".encode())
-    for p in sorted({*_twin_files(), *CSRC.glob("*.[ch]")}):
+    for p in sorted({*_twin_files(), *CSRC.glob("*.[ch]"), *fmi_headers.headers("2.0"),
+                     *fmi_headers.headers("3.0")}):
         data = p.read_bytes()
         h.update(f"\0{p.name}\0{len(data)}\0".encode())
         h.update(data)

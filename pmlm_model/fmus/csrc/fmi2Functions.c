@@ -8,36 +8,12 @@
 
 #include "cosimulation.h"
 
-#if defined(_WIN32)
-#define FMI2_EXPORT __declspec(dllexport)
-#else
-#define FMI2_EXPORT __attribute__((visibility("default")))
-#endif
+/* The FMI 2.0 standard's own header (fmi2Functions.h, fmi2FunctionTypes.h,
+   fmi2TypesPlatform.h, carried in sources/): its types, and prototypes that every entry
+   point below must match. */
+#include "fmi2Functions.h"
 
-typedef void *fmi2Component;
-typedef void *fmi2ComponentEnvironment;
-typedef void *fmi2FMUstate;
-typedef unsigned int fmi2ValueReference;
-typedef double fmi2Real;
-typedef int fmi2Integer;
-typedef int fmi2Boolean;
-typedef char fmi2Char;
-typedef const fmi2Char *fmi2String;
-typedef char fmi2Byte;
-typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
-typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
-typedef enum {
-    fmi2DoStepStatus, fmi2PendingStatus, fmi2LastSuccessfulTime, fmi2Terminated
-} fmi2StatusKind;
-typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status,
-                                   fmi2String, fmi2String, ...);
-typedef struct {
-    fmi2CallbackLogger logger;
-    void *(*allocateMemory)(size_t, size_t);
-    void (*freeMemory)(void *);
-    void (*stepFinished)(fmi2ComponentEnvironment, fmi2Status);
-    fmi2ComponentEnvironment componentEnvironment;
-} fmi2CallbackFunctions;
+#define FMI2_EXPORT FMI2_Export
 
 /* FMI 2.0's logger takes a printf format: pass the message with each '%' doubled. */
 static void logger2(const Instance *c, int status, const char *category, const char *msg)
@@ -323,15 +299,6 @@ FMI2_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte d
 }
 
 /* ---- Model Exchange ------------------------------------------------------------------ */
-
-typedef struct {
-    fmi2Boolean newDiscreteStatesNeeded;
-    fmi2Boolean terminateSimulation;
-    fmi2Boolean nominalsOfContinuousStatesChanged;
-    fmi2Boolean valuesOfContinuousStatesChanged;
-    fmi2Boolean nextEventTimeDefined;
-    fmi2Real nextEventTime;
-} fmi2EventInfo;
 
 FMI2_EXPORT fmi2Status fmi2EnterEventMode(fmi2Component c)
 {

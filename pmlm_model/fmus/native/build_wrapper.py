@@ -42,6 +42,7 @@ import tempfile
 from pathlib import Path
 
 from ..cache import UntrustedFolderError, private_tmpdir
+from ..fmi_headers import header_dir, headers
 
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "src" / "pmlm_fmi2.c"
@@ -105,8 +106,9 @@ def zig() -> list[str]:
 
 def sources(wrapper: str = "fmi2") -> list[Path]:
     """Every file a wrapper's binary is built from: its entry points, the host, the
-    embedded Python."""
-    return [WRAPPERS[wrapper][0], *HOST, *(f for f, _ in EMBEDDED)]
+    embedded Python, the FMI standard's headers."""
+    return [WRAPPERS[wrapper][0], *HOST, *(f for f, _ in EMBEDDED),
+            *headers("2.0" if wrapper == "fmi2" else "3.0")]
 
 
 def source_digest(wrapper: str = "fmi2") -> str:
@@ -140,7 +142,7 @@ def compile_wrapper(out: Path, platform: str = "linux64", wrapper: str = "fmi2")
     with tempfile.TemporaryDirectory(prefix="pmlm_wrapper_gen_", dir=private_tmpdir()) as gen:
         Path(gen, "pmlm_adapter.h").write_text(adapter_header(), encoding="utf-8")
         cmd = [*zig(), "cc", "-target", t["target"], *CFLAGS, *t["flags"], "-I", gen,
-               "-o", str(out), str(source), str(HOST[0])]
+               "-I", str(header_dir()), "-o", str(out), str(source), str(HOST[0])]
         _run(cmd)
     for junk in out.parent.glob(out.stem + ".*"):  # zig's import library / pdb on win64
         if junk != out and junk.suffix in (".lib", ".pdb", ".a"):
@@ -214,7 +216,8 @@ def build(platform: str, out: Path, wrapper: str = "fmi2") -> dict:
 
 
 def _names(wrapper: str) -> list[str]:
-    return [f.relative_to(HERE).as_posix() for f in sources(wrapper)]
+    return [f.relative_to(HERE).as_posix() if f.is_relative_to(HERE) else f"fmpy/c-code/{f.name}"
+            for f in sources(wrapper)]
 
 
 def manifest(entries: dict[str, dict]) -> dict:
