@@ -19,12 +19,22 @@ def fmus(tmp_path_factory) -> dict:
     return dict(zip(FMU_NAMES, build_fmus(dest=dest)))
 
 
-@pytest.fixture(scope="session")
-def native_fmus(tmp_path_factory) -> dict:
-    """name -> Path of each compiled FMU (pmlm_model.fmus.compiled), as ``fmus``."""
+def _native(tmp_path_factory, interface: str) -> dict:
     from pmlm_model.fmus import compiled
 
     if compiled.compiler() is None:
         pytest.skip("no C compiler")
-    dest = tmp_path_factory.mktemp("native_fmus")
-    return {p.stem: p for p in compiled.build_native_fmus(dest=dest)}
+    dest = tmp_path_factory.mktemp(f"native_fmus_{interface}")
+    return {p.stem: p for p in compiled.build_native_fmus(dest=dest, interface=interface)}
+
+
+@pytest.fixture(scope="session")
+def native_fmus(tmp_path_factory) -> dict:
+    """name -> Path of each compiled FMU (pmlm_model.fmus.compiled), as ``fmus``."""
+    return _native(tmp_path_factory, "cs")
+
+
+@pytest.fixture(scope="session")
+def native_me_fmus(tmp_path_factory) -> dict:
+    """name -> Path of each compiled FMI 2.0 Model Exchange FMU."""
+    return _native(tmp_path_factory, "me")

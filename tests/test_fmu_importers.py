@@ -125,7 +125,7 @@ def me_fmus(tmp_path_factory) -> dict[str, Path]:
 
 @pytest.mark.skipif(sys.platform != "linux", reason="the linux64 binary only")
 @pytest.mark.parametrize("fixture,interface", [("fmus", "cs"), ("me_fmus", "me"),
-                                               ("native_fmus", "cs")])
+                                               ("native_fmus", "cs"), ("native_me_fmus", "me")])
 @pytest.mark.parametrize("name", list(FMUSIM_START))
 def test_fmusim_runs_each_fmu_with_no_environment_like_fmpy(request, tmp_path, name,
                                                             fixture, interface):
