@@ -357,7 +357,9 @@ def render(data: dict[str, Any]) -> str:
         "    pmlm campaign-report [--samples N] [--other-samples M] [--workers W]",
         "",
         "`campaign` and `sweep` also take `--stop/--step/--algorithm/--set` (applied after "
-        "the campaign window), `--fmu-dir`, `--no-plots` and `--quiet`. Exit code 0: every "
+        "the campaign window), `--fmu-dir`, `--fmus python|native` (the compiled FMUs, the "
+        "same rows: [docs/fmus.md](fmus.md#compiled-fmus-no-python)), `--no-plots` and "
+        "`--quiet`. Exit code 0: every "
         "sample (or grid point) of SCENARIO passed (completed, y strictly inside "
         "`checks.y_bounds`); 1: at least one did not (with `--versus`, the other scenario is "
         "the comparison and does not set the exit code); 2: bad input.",
@@ -643,8 +645,9 @@ with it (`pmlm_model/campaign/tasks.py`):
 - **The scenario, as data.** The client reads and validates the file; each task gets
   the `Scenario` object (a frozen dataclass, pickled) and its sample's `--set`
   overrides.
-- **The FMUs, as bytes.** The client reads the four FMUs (`--fmu-dir`, else the user
-  cache) into an `FmuBundle`, keyed by the SHA-256 of their content, and every task
+- **The FMUs, as bytes.** The client reads the four FMUs of the campaign's kind
+  (`--fmus`, else the scenario's `fmus`; from `--fmu-dir`, else the user cache) into an
+  `FmuBundle`, keyed by the SHA-256 of their content, and every task
   carries it (about 0.5 MB; at most two tasks per worker thread are in flight), so
   nothing a task needs lives only on a worker: a worker that dies and is restarted,
   or one that joins later, gets the FMUs with its next task. Each worker process
