@@ -52,6 +52,20 @@ def unpack(path):
     return _EXTRACTED[key]
 
 
+def fmi2_callbacks(log) -> fmi2CallbackFunctions:
+    """FMI 2.0 callbacks (fmpy's calloc/free) whose logger calls ``log(status, category,
+    message)`` with the texts decoded; keep the result alive as long as the instance."""
+
+    def logger(env, inst, status, category, message):
+        log(status, (category or b"").decode(), (message or b"").decode())
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    return cb
+
+
 class Slave:
     """An FMU2Slave instance with name-based get/set and a list of (status, category, msg)."""
 
@@ -61,17 +75,7 @@ class Slave:
         self.types = {v.name: v.type for v in self.md.modelVariables}
         self.messages: list[tuple[int, str, str]] = []
 
-        def log(env, inst, status, category, message):
-            self.messages.append(
-                (status, (category or b"").decode(), (message or b"").decode())
-            )
-
-        self._log = fmi2CallbackLoggerTYPE(log)
-        cb = fmi2CallbackFunctions()
-        cb.logger = self._log
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._cb = cb
+        cb = self._cb = fmi2_callbacks(lambda *m: self.messages.append(m))
         self.fmu = FMU2Slave(
             guid=self.md.guid,
             unzipDirectory=self.dir,

@@ -43,7 +43,8 @@ class Driver:
 
     def __init__(self, path: Path, tmp: Path):
         from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave, fmi2CallbackLoggerTYPE
+        from fmpy.fmi2 import FMU2Slave
+        from fmu_util import fmi2_callbacks
 
         self.md = read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
@@ -54,21 +55,7 @@ class Driver:
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName="twin")
 
-        def logger(env, name, status, category, message):
-            self.log.append((status, message.decode()))
-
-        from fmpy.fmi2 import (
-            calloc,
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            free,
-        )
-
-        cb = self._cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        cb = self._cb = fmi2_callbacks(lambda status, _, text: self.log.append((status, text)))
         self.fmu.instantiate(callbacks=cb)
 
     def call(self, name: str, *args):

@@ -70,35 +70,20 @@ class Driver:
         args = dict(guid=self.md.guid, unzipDirectory=unzip,
                     modelIdentifier=kind.modelIdentifier, instanceName="twin")
         if fmi == "2.0":
-            from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2CallbackLoggerTYPE
+            from fmpy.fmi2 import FMU2Model, FMU2Slave
+            from fmu_util import fmi2_callbacks
 
             self.fmu = (FMU2Model if self.me else FMU2Slave)(**args)
-
-            def logger(env, name, status, category, message):
-                self._log(status, message)
-
-            from fmpy.fmi2 import (
-                calloc,
-                fmi2CallbackAllocateMemoryTYPE,
-                fmi2CallbackFreeMemoryTYPE,
-                fmi2CallbackFunctions,
-                free,
-            )
-
-            cb = self._cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(logger)
-            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            cb = self._cb = fmi2_callbacks(lambda status, _, text: self._log(status, text))
             self.fmu.instantiate(callbacks=cb)
         else:
             from fmpy.fmi3 import FMU3Model, FMU3Slave
 
             self.fmu = (FMU3Model if self.me else FMU3Slave)(**args)
             self.fmu.instantiate(logMessage=lambda env, status, category, message:
-                                 self._log(status, message))
+                                 self._log(status, message.decode()))
 
-    def _log(self, status, message) -> None:
-        text = message.decode()
+    def _log(self, status, text: str) -> None:
         if not any(note in text for note in _HOST_NOTES):
             self.log.append((int(status), text))
 
